@@ -1,0 +1,32 @@
+# The two commands of the README: `make run` and `make test`.  Both create .venv on first use.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: install run test bench figures clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required"'
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# Until the service exists: simulate the paper's case A (outer race) and write its signals.
+run: install
+	$(VENV)/bin/bench simulate examples/case_a_outer.json -o out/case_a_outer.npz
+
+test: install
+	$(PY) -m pytest -q
+
+bench: install
+	$(PY) benchmarks/engine_speed.py
+
+figures: install
+	$(PY) docs/make_figures.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

@@ -1,0 +1,26 @@
+"""Settings read from the environment (prefix ``BENCH_``), with the defaults a lab would expect."""
+
+from functools import lru_cache
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="BENCH_", extra="ignore")
+
+    max_samples_per_channel: int = Field(
+        1_000_000,
+        gt=0,
+        description="Cap on recorded samples per channel, (duration - record_from) x sample_rate "
+        "(default: 10 s at 100 kHz).",
+    )
+    max_simulated_seconds: float = Field(
+        60.0, gt=0, description="Cap on the total simulated time of one scenario, in s."
+    )
+    max_defects: int = Field(64, gt=0, description="Cap on the number of defects in one scenario.")
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

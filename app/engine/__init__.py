@@ -1,0 +1,17 @@
+"""The bearing engine: a library first; the CLI and the service call it."""
+
+from app.engine.errors import SimulationCancelled, SimulationDiverged, SimulationError, UnsupportedScenario
+from app.engine.frequencies import FaultFrequencies, fault_frequencies
+from app.engine.simulate import ENGINE_VERSION, SimulationResult, simulate
+
+__all__ = [
+    "ENGINE_VERSION",
+    "FaultFrequencies",
+    "SimulationCancelled",
+    "SimulationDiverged",
+    "SimulationError",
+    "SimulationResult",
+    "UnsupportedScenario",
+    "fault_frequencies",
+    "simulate",
+]

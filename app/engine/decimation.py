@@ -1,0 +1,101 @@
+"""Anti-aliased decimation of the internal-rate record to the output rate, chunk by chunk.
+
+The filter is a linear-phase (type I) Kaiser FIR, flat to 0.4 fs and at least 60 dB down from
+0.5 fs (fs = output rate), applied centred so that output sample k is aligned with internal sample
+``first + k * factor``: no delay to correct afterwards.  Before the first internal sample the
+record is extended with that sample (the simulation starts at rest in static equilibrium).
+"""
+
+import numpy as np
+from numba import njit
+from scipy.signal import firwin, kaiserord
+
+PASSBAND_EDGE = 0.4  # of the output rate
+STOPBAND_EDGE = 0.5
+STOPBAND_DB = 60.0
+
+
+def antialias_taps(factor: int) -> np.ndarray:
+    """FIR taps for decimation by ``factor`` (a single unit tap when ``factor`` is 1)."""
+    if factor == 1:
+        return np.ones(1)
+    nyquist = factor / 2  # internal Nyquist frequency in units of the output rate
+    numtaps, beta = kaiserord(STOPBAND_DB, (STOPBAND_EDGE - PASSBAND_EDGE) / nyquist)
+    numtaps |= 1
+    cutoff = (PASSBAND_EDGE + STOPBAND_EDGE) / 2
+    return firwin(numtaps, cutoff, window=("kaiser", beta), fs=factor)
+
+
+# fastmath lets LLVM vectorise the dot product by reassociating the sum; the result differs from
+# the sequential sum by rounding only (~1e-16 relative) and is the same in every run.
+@njit(cache=True, fastmath=True)
+def _fir_rows(x, taps, first, step, n, out):
+    for r in range(x.shape[0]):
+        for k in range(n):
+            start = first + k * step
+            s = 0.0
+            for m in range(taps.size):
+                s += taps[m] * x[r, start + m]
+            out[r, k] = s
+
+
+class Decimator:
+    """Streaming decimator: ``push`` internal-rate chunks, read ``out`` when ``done``.
+
+    Parameters
+    ----------
+    taps : FIR taps, odd length (see :func:`antialias_taps`)
+    factor : internal samples per output sample
+    first : internal index of output sample 0
+    n_out : number of output samples
+    filtered : bool[n_rows], True where a row is low-pass filtered, False where it is point-sampled
+    """
+
+    def __init__(self, taps: np.ndarray, factor: int, first: int, n_out: int, filtered: np.ndarray):
+        self.taps = np.ascontiguousarray(taps)
+        self.half = (taps.size - 1) // 2
+        self.factor, self.first, self.n_out = factor, first, n_out
+        self.filtered = np.asarray(filtered, dtype=bool)
+        self.out = np.empty((self.filtered.size, n_out))
+        self.next_out = 0
+        self._buffer: np.ndarray | None = None
+        self._buffer_start = 0
+
+    @property
+    def done(self) -> bool:
+        return self.next_out >= self.n_out
+
+    @property
+    def last_needed_index(self) -> int:
+        """The last internal sample index the output depends on."""
+        return self.first + (self.n_out - 1) * self.factor + self.half
+
+    def push(self, block: np.ndarray, start: int) -> None:
+        """Append internal samples ``block[:, i]`` with global indices ``start + i``."""
+        if self._buffer is None:
+            pad = np.repeat(block[:, :1], self.half, axis=1)
+            self._buffer = np.concatenate([pad, block], axis=1)
+            self._buffer_start = start - self.half
+        else:
+            self._buffer = np.concatenate([self._buffer, block], axis=1)
+        buf, b0 = self._buffer, self._buffer_start
+        last_center = b0 + buf.shape[1] - 1 - self.half
+        k_end = min(self.n_out, (last_center - self.first) // self.factor + 1)
+        n = k_end - self.next_out
+        if n > 0:
+            first_window = self.first + self.next_out * self.factor - self.half - b0
+            rows = np.flatnonzero(self.filtered)
+            if rows.size:
+                filtered = np.empty((rows.size, n))
+                _fir_rows(np.ascontiguousarray(buf[rows]), self.taps, first_window, self.factor,
+                          n, filtered)
+                self.out[rows, self.next_out:k_end] = filtered
+            point = np.flatnonzero(~self.filtered)
+            if point.size:
+                centers = first_window + self.half + self.factor * np.arange(n)
+                self.out[np.ix_(point, np.arange(self.next_out, k_end))] = buf[point][:, centers]
+            self.next_out = k_end
+        keep_from = self.first + self.next_out * self.factor - self.half - b0
+        if keep_from > 0:
+            self._buffer = buf[:, keep_from:]
+            self._buffer_start = b0 + keep_from

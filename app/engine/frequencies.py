@@ -1,0 +1,80 @@
+"""Characteristic defect frequencies of a rolling-element bearing (paper eq. 38-42)."""
+
+import math
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class FaultFrequencies:
+    """Characteristic frequencies in Hz at one shaft speed.
+
+    Attributes
+    ----------
+    shaft : shaft rotation frequency f
+    bpfo, bpfi : ball pass frequency of the outer and the inner race
+    bsf : ball spin frequency (one revolution of a ball about its own axis)
+    ftf : fundamental train (cage) frequency
+    edf : element defect frequency, 2 x BSF (a ball spall strikes both races once per revolution)
+    """
+
+    shaft: float
+    bpfo: float
+    bpfi: float
+    bsf: float
+    ftf: float
+    edf: float
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    def orders(self) -> "FaultFrequencies":
+        """The same frequencies divided by the shaft frequency (orders of shaft speed)."""
+        return FaultFrequencies(*(value / self.shaft for value in asdict(self).values()))
+
+
+def fault_frequencies(
+    n_balls: int,
+    ball_diameter: float,
+    pitch_diameter: float,
+    shaft_hz: float,
+    contact_angle_deg: float = 0.0,
+) -> FaultFrequencies:
+    """Characteristic frequencies of a bearing with a stationary outer race.
+
+    Parameters
+    ----------
+    n_balls : number of rolling elements n_b
+    ball_diameter, pitch_diameter : D_b and D_p, m (any common unit works)
+    shaft_hz : shaft rotation frequency f, Hz
+    contact_angle_deg : contact angle alpha, degrees
+
+    Returns
+    -------
+    FaultFrequencies
+        BPFO = n_b f/2 (1 - r), BPFI = n_b f/2 (1 + r), BSF = f D_p/(2 D_b) (1 - r^2),
+        FTF = f/2 (1 - r), EDF = 2 BSF, with r = D_b/D_p cos(alpha).
+    """
+    if n_balls < 1 or ball_diameter <= 0 or pitch_diameter <= ball_diameter:
+        raise ValueError("need n_balls >= 1 and 0 < ball_diameter < pitch_diameter")
+    r = ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))
+    ftf = shaft_hz / 2 * (1 - r)
+    bsf = shaft_hz * pitch_diameter / (2 * ball_diameter) * (1 - r * r)
+    return FaultFrequencies(
+        shaft=shaft_hz,
+        bpfo=n_balls * ftf,
+        bpfi=n_balls * shaft_hz / 2 * (1 + r),
+        bsf=bsf,
+        ftf=ftf,
+        edf=2 * bsf,
+    )
+
+
+def cage_ratio(ball_diameter: float, pitch_diameter: float, contact_angle_deg: float = 0.0) -> float:
+    """omega_cage / omega_shaft = (1 - D_b/D_p cos alpha) / 2 (eq. 5)."""
+    return (1 - ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))) / 2
+
+
+def spin_ratio(ball_diameter: float, pitch_diameter: float, contact_angle_deg: float = 0.0) -> float:
+    """omega_ball / omega_shaft = D_p/(2 D_b) (1 - (D_b/D_p cos alpha)^2) (eq. 16)."""
+    r = ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))
+    return pitch_diameter / (2 * ball_diameter) * (1 - r * r)

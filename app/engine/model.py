@@ -1,0 +1,190 @@
+"""Turn a validated scenario into the flat arrays and scalars the numba kernel takes.
+
+Nothing here runs in the time loop: it is the one place where pydantic objects become numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.engine.frequencies import cage_ratio, spin_ratio
+from app.engine.shapes import HR1, HR2, HR3, HR4
+from app.scenario.models import BallDefect, RaceDefect, Scenario
+
+G = 9.80665  # standard gravity, m/s^2
+
+# Layout of the parameter vector ``p`` (compile-time constants in the kernel).
+P_MS, P_RS, P_KS = 0, 1, 2
+P_MP, P_RP, P_KP = 3, 4, 5
+P_MR, P_RR, P_KR = 6, 7, 8
+P_KB, P_CLEARANCE, P_G = 9, 10, 11
+P_CAGE_RATIO, P_SPIN_RATIO = 12, 13
+P_SLIP_MODE, P_SLIP_ANGLE, P_SLIP_FRACTION = 14, 15, 16
+P_MAX_DISPLACEMENT = 17
+N_PARAMS = 18
+
+SLIP_OFF, SLIP_FIXED, SLIP_RANDOM = 0, 1, 2
+
+# Columns of the race-defect table.
+R_INNER, R_START, R_SPAN, R_DEPTH, R_SHAPE, R_PHI1, R_PHI2 = range(7)
+# Columns of the ball-defect table.
+B_BALL, B_PHASE, B_SPAN_OUTER, B_SPAN_INNER, B_DEPTH_OUTER, B_DEPTH_INNER = range(6)
+
+# A relative shaft-pedestal displacement beyond this is not a bearing any more (Hertz deflections
+# are tens of micrometres): the integration has run away.
+MAX_DISPLACEMENT = 5e-3  # m
+
+_SHAPES = {"hr1": HR1, "hr2": HR2, "hr3": HR3, "hr4": HR4}
+
+
+def sagitta(chord: float, diameter: float) -> float:
+    """Height in m of the circular segment cut by a chord on a circle of the given diameter."""
+    return (diameter - math.sqrt(diameter * diameter - chord * chord)) / 2
+
+
+def max_release_depth(width: float, ball_diameter: float) -> float:
+    """H_d of eq. 36: how deep a ball can sink into a defect of the given width, m.
+
+    A defect at least as wide as the ball lets it reach the bottom: no geometric limit (inf).
+    """
+    if width >= ball_diameter:
+        return math.inf
+    return ball_diameter / 2 - math.sqrt((ball_diameter / 2) ** 2 - (width / 2) ** 2)
+
+
+def race_shape(defect: RaceDefect, ball_diameter: float) -> int:
+    """Shape code per the table of bench-model.md section 2 (or the forced shape)."""
+    if defect.shape != "auto":
+        return _SHAPES[defect.shape]
+    eta_bd = ball_diameter / min(defect.length, defect.width)
+    eta_d = defect.length / defect.width
+    if eta_bd > defect.hr1_threshold:
+        return HR1
+    if eta_bd <= 1:
+        return HR4
+    return HR2 if eta_d <= 1 else HR3
+
+
+def race_defect_row(defect: RaceDefect, ball_diameter: float, pitch_diameter: float) -> np.ndarray:
+    """One row of the race-defect table: span from eq. 12, depth c'_d from eq. 36-37."""
+    inner = defect.location == "inner"
+    race_diameter = pitch_diameter - ball_diameter if inner else pitch_diameter + ball_diameter
+    span = 2 * math.asin(defect.width / race_diameter)
+    depth = min(defect.depth, max_release_depth(defect.width, ball_diameter))
+    shape = race_shape(defect, ball_diameter)
+    ramp = 0.25 if shape == HR4 else defect.lambda_
+    row = np.empty(7)
+    row[R_INNER] = 1.0 if inner else 0.0
+    row[R_START] = math.radians(defect.angle_deg) % (2 * math.pi)
+    row[R_SPAN] = span
+    row[R_DEPTH] = depth
+    row[R_SHAPE] = shape
+    row[R_PHI1] = ramp * span
+    row[R_PHI2] = (1 - ramp) * span
+    return row
+
+
+def ball_defect_row(defect: BallDefect, ball_diameter: float, pitch_diameter: float) -> np.ndarray:
+    """One row of the ball-defect table (eq. 15-23)."""
+    outer_race, inner_race = pitch_diameter + ball_diameter, pitch_diameter - ball_diameter
+    span = 2 * math.asin(defect.width / ball_diameter)
+    ball_sagitta = sagitta(defect.width, ball_diameter)
+    row = np.empty(6)
+    row[B_BALL] = defect.ball - 1
+    row[B_PHASE] = math.radians(defect.angle_deg) % (2 * math.pi)
+    row[B_SPAN_OUTER] = span * ball_diameter / outer_race
+    row[B_SPAN_INNER] = span * ball_diameter / inner_race
+    row[B_DEPTH_OUTER] = ball_sagitta - sagitta(defect.width, outer_race)
+    row[B_DEPTH_INNER] = ball_sagitta + sagitta(defect.width, inner_race)
+    return row
+
+
+def profile_arrays(points, constant: float, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """Node times (s) and values (times ``scale``) of a piecewise-linear profile or a constant."""
+    if points is None:
+        return np.zeros(1), np.array([constant * scale])
+    data = np.asarray(points, dtype=float)
+    return np.ascontiguousarray(data[:, 0]), np.ascontiguousarray(data[:, 1] * scale)
+
+
+@dataclass(frozen=True)
+class BearingModel:
+    """Everything the kernel needs, as arrays.
+
+    Attributes
+    ----------
+    params : float64[N_PARAMS], see the ``P_*`` indices
+    race_defects : float64[n, 7], see the ``R_*`` columns
+    ball_defects : float64[n, 6], see the ``B_*`` columns
+    ball_base_angles : float64[n_b], 2 pi (j - 1) / n_b, rad
+    speed_t, speed_v : shaft speed profile nodes, s and rad/s
+    load_t, load_v : radial load profile nodes, s and N
+    """
+
+    params: np.ndarray
+    race_defects: np.ndarray
+    ball_defects: np.ndarray
+    ball_base_angles: np.ndarray
+    speed_t: np.ndarray
+    speed_v: np.ndarray
+    load_t: np.ndarray
+    load_v: np.ndarray
+
+    @property
+    def n_balls(self) -> int:
+        return self.ball_base_angles.size
+
+
+def build_model(scenario: Scenario) -> BearingModel:
+    b = scenario.bearing
+    p = np.zeros(N_PARAMS)
+    p[[P_MS, P_RS, P_KS]] = b.shaft.mass, b.shaft.damping, b.shaft.stiffness
+    p[[P_MP, P_RP, P_KP]] = b.pedestal.mass, b.pedestal.damping, b.pedestal.stiffness
+    p[[P_MR, P_RR, P_KR]] = b.resonator.mass, b.resonator.damping, b.resonator.stiffness
+    p[P_KB], p[P_CLEARANCE], p[P_G] = b.ball_stiffness, b.clearance, G
+    p[P_CAGE_RATIO] = cage_ratio(b.ball_diameter, b.pitch_diameter, b.contact_angle_deg)
+    p[P_SPIN_RATIO] = spin_ratio(b.ball_diameter, b.pitch_diameter, b.contact_angle_deg)
+    p[P_SLIP_MODE] = {"off": SLIP_OFF, "fixed": SLIP_FIXED, "random": SLIP_RANDOM}[b.slip.mode]
+    p[P_SLIP_ANGLE], p[P_SLIP_FRACTION] = b.slip.angle, b.slip.fraction
+    p[P_MAX_DISPLACEMENT] = MAX_DISPLACEMENT
+
+    races = [race_defect_row(d, b.ball_diameter, b.pitch_diameter)
+             for d in scenario.defects if isinstance(d, RaceDefect)]
+    balls = [ball_defect_row(d, b.ball_diameter, b.pitch_diameter)
+             for d in scenario.defects if isinstance(d, BallDefect)]
+    op = scenario.operation
+    speed_t, speed_v = profile_arrays(op.speed_profile, op.speed_hz, 2 * math.pi)
+    load_t, load_v = profile_arrays(op.load_profile, op.load_n, 1.0)
+    return BearingModel(
+        params=p,
+        race_defects=np.array(races).reshape(-1, 7),
+        ball_defects=np.array(balls).reshape(-1, 6),
+        ball_base_angles=2 * math.pi * np.arange(b.n_balls) / b.n_balls,
+        speed_t=speed_t,
+        speed_v=speed_v,
+        load_t=load_t,
+        load_v=load_v,
+    )
+
+
+def highest_mode(model: BearingModel) -> float:
+    """Upper estimate in rad/s of the highest natural frequency of eq. 1, for the step size.
+
+    Sums the squares of the uncoupled modes: resonator against pedestal, shaft and pedestal on
+    their supports, and the Hertz contact between them linearised at Stribeck's maximum ball load
+    (4.37 F / n_b) for the largest load of the profile.
+    """
+    p = model.params
+    load = float(np.max(np.abs(model.load_v))) + (p[P_MS] + p[P_MP]) * G
+    ball_load = 4.37 * load / model.n_balls
+    contact = 1.5 * p[P_KB] ** (2 / 3) * ball_load ** (1 / 3) * model.n_balls / 2
+    squares = (
+        p[P_KR] * (1 / p[P_MP] + 1 / p[P_MR])
+        + contact * (1 / p[P_MS] + 1 / p[P_MP])
+        + p[P_KS] / p[P_MS]
+        + p[P_KP] / p[P_MP]
+    )
+    return math.sqrt(squares)

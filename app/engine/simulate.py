@@ -1,0 +1,231 @@
+"""``simulate(scenario) -> SimulationResult``: the engine's Python API."""
+
+from __future__ import annotations
+
+import json
+import math
+import time as wallclock
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from app.engine.decimation import Decimator, antialias_taps
+from app.engine.equilibrium import static_equilibrium
+from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
+from app.engine.kernel import (
+    N_RECORD, STATUS_NOT_FINITE, STATUS_OK, integrate_chunk, profile_value, update_slip,
+)
+from app.engine.measurement import add_noise
+from app.engine.model import BearingModel, build_model, highest_mode
+from app.scenario.channels import BEARING_CHANNELS, describe_channel, per_ball_channel
+from app.scenario.models import Scenario, load_scenario
+
+# Bump whenever a change alters simulated numbers: results are cached and compared by it.
+ENGINE_VERSION = "0.1.0"
+
+# Largest internal step, s, and the step per radian of the stiffest mode.  With the defaults the
+# stiffest mode is the resonator against the pedestal (~16 kHz); omega_max h = 0.55 (about 11 RK4
+# steps per period) keeps the RMS of acc_x within 0.4 % of a 5x finer step for every defect type
+# (docs/validation.md, convergence).
+MAX_INTERNAL_STEP = 5e-6
+STEP_PER_RADIAN = 0.55
+CHUNK_STEPS = 16384
+
+ProgressCallback = Callable[[float], bool | None]
+
+
+@dataclass
+class SimulationResult:
+    """Signals and provenance of one simulation.
+
+    Attributes
+    ----------
+    channels : name -> float64 array, ``time`` (s) first, every requested channel in SI units
+    sample_rate : output rate, Hz
+    engine_version : version of the engine that produced the numbers
+    scenario_hash : SHA-256 of the canonical scenario JSON
+    scenario : the validated scenario with every default filled in
+    wall_time : wall-clock seconds spent in :func:`simulate`
+    internal_steps : RK4 steps taken
+    internal_step : RK4 step, s
+    """
+
+    channels: dict[str, np.ndarray]
+    sample_rate: float
+    engine_version: str
+    scenario_hash: str
+    scenario: dict
+    wall_time: float
+    internal_steps: int
+    internal_step: float
+    metadata: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.channels[name]
+
+    def info(self) -> dict:
+        """Provenance as a JSON-able dict (no signals)."""
+        return {
+            "engine_version": self.engine_version,
+            "scenario_hash": self.scenario_hash,
+            "sample_rate": self.sample_rate,
+            "wall_time": self.wall_time,
+            "internal_steps": self.internal_steps,
+            "internal_step": self.internal_step,
+            "units": {name: describe_channel(name).unit for name in self.channels},
+            **self.metadata,
+        }
+
+    def save_npz(self, path: str | Path) -> None:
+        """Write one array per channel plus ``scenario`` and ``metadata`` JSON strings."""
+        np.savez_compressed(
+            path,
+            **self.channels,
+            scenario=np.array(json.dumps(self.scenario)),
+            metadata=np.array(json.dumps(self.info())),
+        )
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """Internal time grid: t_n = n h, output sample k at internal index first + k factor."""
+
+    h: float
+    factor: int
+    first: int
+    n_out: int
+
+
+def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
+    sim = scenario.simulation
+    max_step = sim.internal_step or min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model))
+    factor = max(1, math.ceil(1.0 / (sim.sample_rate * max_step) - 1e-9))
+    h = 1.0 / (sim.sample_rate * factor)
+    first = round(sim.record_from * sim.sample_rate) * factor
+    n_out = round((sim.duration - sim.record_from) * sim.sample_rate)
+    return StepPlan(h=h, factor=factor, first=first, n_out=max(n_out, 1))
+
+
+def _record_rows(outputs: list[str], n_balls: int) -> tuple[list[str], np.ndarray]:
+    """Requested channel names (``time`` excluded) and their rows in the kernel's record."""
+    base = {c.name: i for i, c in enumerate(BEARING_CHANNELS)}
+    names, rows = [], []
+    for name in dict.fromkeys(outputs):
+        if name == "time":
+            continue
+        split = per_ball_channel(name)
+        if split is None:
+            rows.append(base[name])
+        else:
+            prefix, ball = split
+            rows.append(N_RECORD + (0 if prefix == "ball_release_" else n_balls) + ball - 1)
+        names.append(name)
+    return names, np.array(rows, dtype=np.int64)
+
+
+def _slip_table(model: BearingModel, scenario: Scenario, total_time: float,
+                rng: np.random.Generator) -> np.ndarray:
+    """eps of every pass of every ball through the load zone, drawn up front from the seed."""
+    if scenario.bearing.slip.mode != "random":
+        return np.zeros((model.n_balls, 1))
+    from app.engine.model import P_CAGE_RATIO
+
+    cage_turns = model.params[P_CAGE_RATIO] * np.max(model.speed_v) * total_time / (2 * math.pi)
+    return rng.uniform(0.0, 1.0, (model.n_balls, int(cage_turns) + 3))
+
+
+def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None = None) -> SimulationResult:
+    """Simulate one scenario of the test bearing.
+
+    Parameters
+    ----------
+    scenario : a :class:`Scenario`, or a dict / JSON string / path validated into one
+    progress : called after every chunk with the fraction done (0-1); returning ``False`` stops
+        the simulation with :class:`SimulationCancelled`
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    pydantic.ValidationError : the scenario is invalid (naming the field)
+    UnsupportedScenario : valid, but not simulated by this engine version
+    SimulationDiverged : the state became non-finite or ran away (message says when)
+    SimulationCancelled : the progress callback returned ``False``
+    """
+    started = wallclock.perf_counter()
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if scenario.operation.mode != "prescribed":
+        raise UnsupportedScenario(
+            "operation.mode 'bench' (closed-loop drive and loading) is not available in engine "
+            f"{ENGINE_VERSION}; set operation.mode to 'prescribed'"
+        )
+    model = build_model(scenario)
+    plan = plan_steps(scenario, model)
+    names, rows = _record_rows(scenario.outputs, model.n_balls)
+    taps = antialias_taps(plan.factor)
+    filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
+    decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered)
+    total_steps = decimator.last_needed_index + 1
+
+    seeds = np.random.SeedSequence(scenario.simulation.seed).spawn(2)
+    slip_rng, noise_rng = (np.random.default_rng(s) for s in seeds)
+    eps_table = _slip_table(model, scenario, total_steps * plan.h, slip_rng)
+
+    n_b = model.n_balls
+    offsets = model.ball_base_angles.copy()
+    cos_off, sin_off = np.cos(offsets), np.sin(offsets)
+    in_zone = np.zeros(n_b, dtype=np.int64)
+    passes = np.zeros(n_b, dtype=np.int64)
+    eps = np.zeros(n_b)
+    p = model.params
+    load0 = profile_value(0.0, model.load_t, model.load_v)
+    # Slip offsets first (from the load direction), then the equilibrium they imply.
+    probe = np.zeros(11)
+    probe[1] = math.copysign(1e-9, load0 - p[0] * 9.80665)
+    update_slip(probe, p, model.ball_base_angles, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+    y = static_equilibrium(model, load0, offsets, cos_off, sin_off)
+
+    n_rows = N_RECORD + (2 * n_b if rows.size and rows.max() >= N_RECORD else 0)
+    record = np.empty((n_rows, CHUNK_STEPS))
+    step = 0
+    while step < total_steps:
+        n = min(CHUNK_STEPS, total_steps - step)
+        status, done = integrate_chunk(
+            y, step, n, plan.h, p, model.speed_t, model.speed_v, model.load_t, model.load_v,
+            model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
+            in_zone, passes, eps, offsets, cos_off, sin_off, record,
+        )
+        if status != STATUS_OK:
+            t_fail = (step + done) * plan.h
+            why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else
+                   "the relative displacement exceeded 5 mm (runaway)")
+            raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
+        decimator.push(record[rows, :n], step)
+        step += n
+        if progress is not None and progress(step / total_steps) is False:
+            raise SimulationCancelled(f"cancelled at t = {step * plan.h:.6f} s")
+
+    sample_rate = scenario.simulation.sample_rate
+    channels = {"time": (plan.first + plan.factor * np.arange(plan.n_out)) * plan.h}
+    noise = scenario.noise
+    for i, name in enumerate(names):
+        signal = decimator.out[i]
+        if noise.snr_db is not None and name in noise.channels:
+            signal = add_noise(signal, noise.snr_db, noise_rng)
+        channels[name] = signal
+    return SimulationResult(
+        channels=channels,
+        sample_rate=sample_rate,
+        engine_version=ENGINE_VERSION,
+        scenario_hash=scenario.content_hash(),
+        scenario=scenario.model_dump(mode="json"),
+        wall_time=wallclock.perf_counter() - started,
+        internal_steps=int(total_steps),
+        internal_step=plan.h,
+        metadata={"decimation_factor": plan.factor, "antialias_taps": int(taps.size)},
+    )

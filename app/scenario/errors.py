@@ -1,0 +1,36 @@
+"""Validation errors in the words a user reads: which field (as ``defects[0].width``) and why."""
+
+from dataclasses import dataclass
+
+from pydantic import ValidationError
+
+# Pydantic puts the tag of a discriminated union into the location (defects.0.outer.width);
+# the user wrote no such key, so it is dropped.
+_UNION_TAGS = {"outer", "inner", "ball"}
+
+
+@dataclass(frozen=True)
+class FieldError:
+    field: str
+    message: str
+
+
+def field_path(loc: tuple) -> str:
+    parts: list[str] = []
+    for i, item in enumerate(loc):
+        if isinstance(item, int):
+            parts.append(f"[{item}]")
+        elif item in _UNION_TAGS and i > 0 and isinstance(loc[i - 1], int) and i + 1 < len(loc):
+            continue
+        else:
+            parts.append(("." if parts else "") + str(item))
+    return "".join(parts) or "scenario"
+
+
+def field_errors(error: ValidationError) -> list[FieldError]:
+    return [FieldError(field_path(tuple(e["loc"])), e["msg"]) for e in error.errors()]
+
+
+def one_line(error: ValidationError) -> str:
+    """All errors on one line: ``field: reason; field: reason``."""
+    return "; ".join(f"{e.field}: {e.message}" for e in field_errors(error))

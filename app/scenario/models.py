@@ -1,0 +1,362 @@
+"""Pydantic v2 model of a bench scenario (interfaces.md section 1).
+
+Every field has the paper's bench as its default, so ``Scenario()`` (JSON ``{}``) is a valid
+healthy-bearing scenario.  Units are SI; angles are degrees where the name ends in ``_deg``.
+Cross-field checks (defects that fit the geometry, ball indices, record length) raise a
+``ValidationError`` whose location names the offending field, exactly like a field check.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+from app.core.config import get_settings
+from app.scenario.catalog import lookup_bearing
+from app.scenario.channels import DEFAULT_OUTPUTS, describe_channel, per_ball_channel
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, populate_by_name=True, serialize_by_alias=True
+    )
+
+
+def _invalid(model: str, errors: list[tuple[tuple, Any, str]]) -> ValidationError:
+    """A ValidationError whose entries point at fields: ``(location, input, message)``."""
+    details = [
+        InitErrorDetails(type=PydanticCustomError("value_error", message), loc=loc, input=value)
+        for loc, value, message in errors
+    ]
+    return ValidationError.from_exception_data(model, details)
+
+
+class Body(_Model):
+    """A lumped mass on a spring-damper to ground (one body of eq. 1)."""
+
+    mass: float = Field(gt=0, description="mass, kg")
+    damping: float = Field(gt=0, description="viscous damping, N s/m")
+    stiffness: float = Field(gt=0, description="stiffness, N/m")
+
+
+def _shaft() -> Body:
+    return Body(mass=3.2638, damping=1376.8, stiffness=7.42e7)
+
+
+def _pedestal() -> Body:
+    return Body(mass=6.638, damping=2210.7, stiffness=1.51e7)
+
+
+def _resonator() -> Body:
+    return Body(mass=1.0, damping=9424.8, stiffness=8.8826e9)
+
+
+class Slip(_Model):
+    """Ball slip (eq. 6-7): each ball is shifted by xi * eps * angle / 2, xi = +1 in the load zone."""
+
+    mode: Literal["off", "fixed", "random"] = Field(
+        "off",
+        description="off: no slip (the paper's Table 1); fixed: eps = fraction; random: eps drawn "
+        "from U[0, 1] once per pass of a ball through the load zone, from the scenario seed",
+    )
+    angle: float = Field(0.01, ge=0, le=0.2, description="slip angle phi_slip, rad (0.01-0.02 typical)")
+    fraction: float = Field(0.0, ge=0, le=1, description="eps for mode 'fixed', dimensionless")
+
+
+class Bearing(_Model):
+    """Geometry, contact and 5-DoF body parameters of the test bearing."""
+
+    designation: str | None = Field(
+        None,
+        description="catalog name (paper, 6205, 6203, 6203-fag, uer204, za-2115, mfpt); explicit "
+        "geometry fields given beside it override the catalog's values",
+    )
+    n_balls: int = Field(9, ge=3, le=64, description="number of rolling elements")
+    ball_diameter: float = Field(0.00794, gt=0, description="ball diameter D_b, m")
+    pitch_diameter: float = Field(0.03932, gt=0, description="pitch diameter D_p, m")
+    contact_angle_deg: float = Field(
+        0.0, ge=0, lt=90, description="contact angle alpha, degrees (enters the fault frequencies)"
+    )
+    clearance: float = Field(0.0, ge=0, le=1e-3, description="radial clearance c, m")
+    ball_stiffness: float = Field(1.89e10, gt=0, description="Hertz contact stiffness K_b, N/m^1.5")
+    shaft: Body = Field(default_factory=_shaft, description="shaft / inner ring body")
+    pedestal: Body = Field(default_factory=_pedestal, description="pedestal / outer ring body")
+    resonator: Body = Field(default_factory=_resonator, description="unit resonator (sensor mode)")
+    slip: Slip = Field(default_factory=Slip)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_catalog(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or data.get("designation") is None:
+            return data
+        designation = data["designation"]
+        if not isinstance(designation, str):
+            return data  # the field validator reports the type
+        try:
+            entry = lookup_bearing(designation)
+        except KeyError as exc:
+            raise _invalid("Bearing", [(("designation",), designation, exc.args[0])]) from None
+        geometry = {
+            "n_balls": entry.n_balls,
+            "ball_diameter": entry.ball_diameter,
+            "pitch_diameter": entry.pitch_diameter,
+            "contact_angle_deg": entry.contact_angle_deg,
+        }
+        return {**geometry, **data, "designation": entry.designation}
+
+    @model_validator(mode="after")
+    def _check_geometry(self) -> Bearing:
+        if self.ball_diameter >= self.pitch_diameter:
+            raise _invalid(
+                "Bearing",
+                [(("ball_diameter",), self.ball_diameter,
+                  f"ball diameter {self.ball_diameter:g} m must be smaller than the pitch "
+                  f"diameter {self.pitch_diameter:g} m")],
+            )
+        if self.n_balls * self.ball_diameter >= math.pi * self.pitch_diameter:
+            raise _invalid(
+                "Bearing",
+                [(("n_balls",), self.n_balls,
+                  f"{self.n_balls} balls of {self.ball_diameter:g} m do not fit on a pitch circle "
+                  f"of {self.pitch_diameter:g} m")],
+            )
+        return self
+
+
+class RaceDefect(_Model):
+    """A localized spall on the outer or inner raceway (eq. 12-14, shapes eq. 28-37)."""
+
+    location: Literal["outer", "inner"] = Field(description="raceway carrying the defect")
+    angle_deg: float = Field(
+        270.0,
+        description="start angle phi_d, degrees from +x, counter-clockwise (270 = bottom, in the "
+        "load zone of a downward load); for the inner race, relative to the shaft at t = 0",
+    )
+    width: float = Field(0.001, gt=0, description="width B along the rolling direction, m")
+    length: float = Field(0.0003, gt=0, description="axial length L, m")
+    depth: float = Field(0.0006, gt=0, description="depth H, m")
+    shape: Literal["auto", "hr1", "hr2", "hr3", "hr4"] = Field(
+        "auto", description="released-deformation profile; auto applies the table of bench-model.md section 2"
+    )
+    lambda_: float = Field(
+        0.2, alias="lambda", gt=0, le=0.5, description="ramp fraction phi_1 / delta_phi_d of Hr3"
+    )
+    hr1_threshold: float = Field(
+        50.0, gt=1, description="eta_bd above which auto picks Hr1 (rectangular); the library uses 50"
+    )
+
+
+class BallDefect(_Model):
+    """A spall on one ball, spinning with it (eq. 15-23)."""
+
+    location: Literal["ball"] = Field(description="the defect is on a rolling element")
+    ball: int = Field(4, ge=1, description="defective ball, 1-based")
+    width: float = Field(0.003, gt=0, description="spall width w, m")
+    angle_deg: float = Field(0.0, description="initial spin position of the spall phi_s,ini, degrees")
+
+
+Defect = Annotated[Union[RaceDefect, BallDefect], Field(discriminator="location")]
+
+ProfilePoints = list[tuple[float, float]]
+
+
+def _check_profile(points: ProfilePoints | None, what: str) -> ProfilePoints | None:
+    if points is None:
+        return None
+    if len(points) == 0:
+        raise ValueError(f"{what} needs at least one [t, value] point")
+    times = [t for t, _ in points]
+    if times[0] < 0:
+        raise ValueError(f"{what} times must be >= 0 s")
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ValueError(f"{what} times must be strictly increasing")
+    return points
+
+
+class Operation(_Model):
+    """Operating point: constant commands or piecewise-linear ``[t, value]`` profiles."""
+
+    mode: Literal["bench", "prescribed"] = Field(
+        "bench",
+        description="bench: closed-loop drive and loading track the commands; prescribed: the "
+        "bearing sees exactly the given speed and load",
+    )
+    speed_hz: float = Field(10.0, gt=0, le=1000, description="shaft speed command, Hz")
+    load_n: float = Field(-30000.0, ge=-1e6, le=1e6, description="radial load on the shaft, N (negative = downward)")
+    speed_profile: ProfilePoints | None = Field(
+        None, description="[[t_s, speed_hz], ...], linear in between, held after the last point; replaces speed_hz"
+    )
+    load_profile: ProfilePoints | None = Field(
+        None, description="[[t_s, load_n], ...], linear in between, held after the last point; replaces load_n"
+    )
+
+    @field_validator("speed_profile")
+    @classmethod
+    def _speed_profile(cls, points: ProfilePoints | None) -> ProfilePoints | None:
+        points = _check_profile(points, "speed_profile")
+        if points is not None:
+            if any(v < 0 or v > 1000 for _, v in points):
+                raise ValueError("speed_profile speeds must lie in [0, 1000] Hz")
+            if all(v == 0 for _, v in points):
+                raise ValueError("speed_profile must reach a positive speed")
+        return points
+
+    @field_validator("load_profile")
+    @classmethod
+    def _load_profile(cls, points: ProfilePoints | None) -> ProfilePoints | None:
+        points = _check_profile(points, "load_profile")
+        if points is not None and any(abs(v) > 1e6 for _, v in points):
+            raise ValueError("load_profile loads must lie in [-1e6, 1e6] N")
+        return points
+
+
+class Drive(_Model):
+    """DC motor drive and speed controller (bench mode; bench-model.md section 3)."""
+
+
+class Loading(_Model):
+    """Electro-hydraulic loading system and load controller (bench mode; section 4)."""
+
+
+class SimulationSettings(_Model):
+    duration: float = Field(1.0, gt=0, description="total simulated time, s (the record ends here)")
+    sample_rate: float = Field(
+        50000.0, ge=100, le=1e6, description="output sample rate, Hz; decimated with anti-aliasing"
+    )
+    record_from: float = Field(
+        0.0, ge=0, description="start of the record, s; the time before it is simulated and dropped"
+    )
+    seed: int = Field(0, ge=0, lt=2**63, description="seed of random slip and measurement noise")
+    internal_step: float | None = Field(
+        None,
+        ge=1e-8,
+        le=1e-5,
+        description="internal integration step, s (null = automatic); rounded down so that it "
+        "divides the output period",
+    )
+
+    @model_validator(mode="after")
+    def _check_record(self) -> SimulationSettings:
+        settings = get_settings()
+        errors = []
+        if self.record_from >= self.duration:
+            errors.append((("record_from",), self.record_from,
+                           f"record_from {self.record_from:g} s must be before the end of the "
+                           f"simulation (duration {self.duration:g} s)"))
+        elif (self.duration - self.record_from) * self.sample_rate > settings.max_samples_per_channel:
+            n = (self.duration - self.record_from) * self.sample_rate
+            errors.append((("duration",), self.duration,
+                           f"record of {n:.0f} samples per channel exceeds the limit of "
+                           f"{settings.max_samples_per_channel} (duration - record_from) x sample_rate"))
+        if self.duration > settings.max_simulated_seconds:
+            errors.append((("duration",), self.duration,
+                           f"duration {self.duration:g} s exceeds the limit of "
+                           f"{settings.max_simulated_seconds:g} s"))
+        if errors:
+            raise _invalid("SimulationSettings", errors)
+        return self
+
+
+_ACC_CHANNELS = ["acc_x", "acc_y", "acc_pedestal_x", "acc_pedestal_y", "acc_sensor"]
+
+
+class Noise(_Model):
+    snr_db: float | None = Field(
+        None, ge=-40, le=200, description="measurement noise: signal-to-noise ratio per channel, dB (null = none)"
+    )
+    channels: list[str] = Field(
+        default_factory=lambda: list(_ACC_CHANNELS), description="channels that receive white Gaussian noise"
+    )
+
+
+class Scenario(_Model):
+    """One bench scenario: the bearing, its defects, the operating point and what to record."""
+
+    name: str = Field("", max_length=200, description="free text")
+    bearing: Bearing = Field(default_factory=Bearing)
+    defects: list[Defect] = Field(default_factory=list, description="defects, summed per ball")
+    operation: Operation = Field(default_factory=Operation)
+    drive: Drive = Field(default_factory=Drive)
+    loading: Loading = Field(default_factory=Loading)
+    simulation: SimulationSettings = Field(default_factory=SimulationSettings)
+    outputs: list[str] = Field(
+        default_factory=lambda: list(DEFAULT_OUTPUTS),
+        description="channels to record (time is always recorded); per-ball channels as ball_force_3",
+    )
+    noise: Noise = Field(default_factory=Noise)
+
+    @model_validator(mode="after")
+    def _check_consistency(self) -> Scenario:
+        errors: list[tuple[tuple, Any, str]] = []
+        b = self.bearing
+        if len(self.defects) > get_settings().max_defects:
+            errors.append((("defects",), len(self.defects),
+                           f"{len(self.defects)} defects exceed the limit of {get_settings().max_defects}"))
+        for i, defect in enumerate(self.defects):
+            if isinstance(defect, BallDefect):
+                limit, what = b.ball_diameter, "the ball diameter"
+            elif defect.location == "outer":
+                limit, what = b.pitch_diameter + b.ball_diameter, "the outer raceway diameter D_p + D_b"
+            else:
+                limit, what = b.pitch_diameter - b.ball_diameter, "the inner raceway diameter D_p - D_b"
+            if defect.width >= limit:
+                errors.append((("defects", i, "width"), defect.width,
+                               f"defect width {defect.width:g} m must be smaller than {what} ({limit:g} m)"))
+            if isinstance(defect, BallDefect) and defect.ball > b.n_balls:
+                errors.append((("defects", i, "ball"), defect.ball,
+                               f"ball {defect.ball} does not exist: the bearing has {b.n_balls} balls (1-based)"))
+        for field, names in (("outputs", self.outputs), ("noise", self.noise.channels)):
+            for i, name in enumerate(names):
+                problem = _channel_problem(name, b.n_balls)
+                if problem:
+                    loc = (field, i) if field == "outputs" else ("noise", "channels", i)
+                    errors.append((loc, name, problem))
+        if errors:
+            raise _invalid("Scenario", errors)
+        return self
+
+    def canonical_json(self) -> str:
+        """The scenario with every default filled in, as compact JSON with sorted keys."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def content_hash(self) -> str:
+        """SHA-256 of :meth:`canonical_json`: equal for scenarios that simulate identically."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+
+
+def _channel_problem(name: str, n_balls: int) -> str | None:
+    if name == "time":
+        return None
+    try:
+        describe_channel(name)
+    except KeyError:
+        return f"unknown channel {name!r}"
+    split = per_ball_channel(name)
+    if split is not None and not 1 <= split[1] <= n_balls:
+        return f"channel {name!r} names ball {split[1]}, but the bearing has {n_balls} balls (1-based)"
+    return None
+
+
+def load_scenario(source: str | Path | dict) -> Scenario:
+    """Validate a scenario from a dict, a JSON string or a path to a JSON file.
+
+    Raises
+    ------
+    pydantic.ValidationError
+        Naming every invalid field and why.
+    ValueError
+        If the file is not valid JSON.
+    """
+    if isinstance(source, dict):
+        return Scenario.model_validate(source)
+    if isinstance(source, Path) or (isinstance(source, str) and not source.lstrip().startswith("{")):
+        text = Path(source).read_text()
+    else:
+        text = source
+    return Scenario.model_validate_json(text)

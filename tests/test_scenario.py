@@ -1,0 +1,104 @@
+import math
+
+import pytest
+from pydantic import ValidationError
+
+from app.core.config import get_settings
+from app.scenario import Scenario, load_scenario
+from app.scenario.errors import field_errors
+
+
+def error_locations(data: dict) -> dict[str, str]:
+    with pytest.raises(ValidationError) as info:
+        load_scenario(data)
+    return {e.field: e.message for e in field_errors(info.value)}
+
+
+def test_empty_object_is_the_papers_healthy_bench():
+    s = load_scenario({})
+    b = s.bearing
+    assert (b.n_balls, b.ball_diameter, b.pitch_diameter, b.ball_stiffness) == (9, 0.00794, 0.03932, 1.89e10)
+    assert (b.shaft.mass, b.pedestal.stiffness, b.resonator.damping) == (3.2638, 1.51e7, 9424.8)
+    assert s.defects == [] and s.operation.speed_hz == 10 and s.operation.load_n == -30000
+    assert s.bearing.slip.mode == "off"
+
+
+def test_defect_defaults_are_the_papers_table_2():
+    race, ball = load_scenario({"defects": [{"location": "outer"}, {"location": "ball"}]}).defects
+    assert (race.width, race.length, race.depth, race.angle_deg, race.lambda_) == (0.001, 0.0003, 0.0006, 270, 0.2)
+    assert (ball.ball, ball.width, ball.angle_deg) == (4, 0.003, 0)
+
+
+def test_catalog_designation_fills_geometry_and_explicit_fields_win():
+    s = load_scenario({"bearing": {"designation": "6203"}})
+    assert s.bearing.n_balls == 8 and s.bearing.ball_diameter == pytest.approx(0.2656 * 0.0254)
+    s = load_scenario({"bearing": {"designation": "6205", "n_balls": 10}})
+    assert s.bearing.n_balls == 10 and s.bearing.pitch_diameter == pytest.approx(1.537 * 0.0254)
+    assert load_scenario({"bearing": {"designation": "6205-2RS"}}).bearing.designation == "6205"
+
+
+@pytest.mark.parametrize(
+    "data, location, reason",
+    [
+        ({"bearing": {"shaft": {"mass": 0, "damping": 1, "stiffness": 1}}}, "bearing.shaft.mass", "greater than 0"),
+        ({"bearing": {"pedestal": {"mass": 1, "damping": 1, "stiffness": -5}}}, "bearing.pedestal.stiffness", "greater than 0"),
+        ({"bearing": {"resonator": {"mass": 1, "damping": 0, "stiffness": 1}}}, "bearing.resonator.damping", "greater than 0"),
+        ({"bearing": {"ball_stiffness": 0}}, "bearing.ball_stiffness", "greater than 0"),
+        ({"operation": {"speed_hz": 0}}, "operation.speed_hz", "greater than 0"),
+        ({"bearing": {"n_balls": 2}}, "bearing.n_balls", "greater than or equal to 3"),
+        ({"bearing": {"ball_diameter": 0.05}}, "bearing.ball_diameter", "smaller than the pitch diameter"),
+        ({"bearing": {"n_balls": 20}}, "bearing.n_balls", "do not fit"),
+        ({"bearing": {"designation": "7205"}}, "bearing.designation", "unknown bearing designation"),
+        ({"bearing": {"stiffnes": 1}}, "bearing.stiffnes", "Extra inputs"),
+        ({"defects": [{"location": "outer", "width": 0.05}]}, "defects[0].width", "outer raceway diameter"),
+        ({"defects": [{"location": "inner", "width": 0.04}]}, "defects[0].width", "inner raceway diameter"),
+        ({"defects": [{"location": "ball", "width": 0.008}]}, "defects[0].width", "ball diameter"),
+        ({"defects": [{"location": "ball", "ball": 10}]}, "defects[0].ball", "has 9 balls"),
+        ({"defects": [{"location": "ball", "ball": 0}]}, "defects[0].ball", "greater than or equal to 1"),
+        ({"defects": [{"location": "outer", "depth": 0}]}, "defects[0].depth", "greater than 0"),
+        ({"defects": [{"location": "cage"}]}, "defects[0]", "does not match any of the expected tags"),
+        ({"defects": [{"location": "outer", "lambda": 0.7}]}, "defects[0].lambda", "less than or equal to 0.5"),
+        ({"operation": {"load_n": math.nan}}, "operation.load_n", "finite number"),
+        ({"bearing": {"ball_stiffness": math.inf}}, "bearing.ball_stiffness", "finite number"),
+        ({"operation": {"speed_profile": [[0, 10], [0, 20]]}}, "operation.speed_profile", "strictly increasing"),
+        ({"operation": {"speed_profile": [[0, -1]]}}, "operation.speed_profile", "[0, 1000] Hz"),
+        ({"simulation": {"duration": 20, "sample_rate": 100000}}, "simulation.duration", "exceeds the limit"),
+        ({"simulation": {"duration": 1, "record_from": 1}}, "simulation.record_from", "before the end"),
+        ({"outputs": ["acc_x", "acc_z"]}, "outputs[1]", "unknown channel 'acc_z'"),
+        ({"outputs": ["ball_force_10"]}, "outputs[0]", "has 9 balls"),
+        ({"noise": {"snr_db": 10, "channels": ["accx"]}}, "noise.channels[0]", "unknown channel"),
+    ],
+)
+def test_each_invalid_field_is_named_with_its_reason(data, location, reason):
+    errors = error_locations(data)
+    assert location in errors, errors
+    assert reason in errors[location]
+
+
+def test_several_errors_are_reported_together():
+    errors = error_locations({"defects": [{"location": "ball", "ball": 12}, {"location": "inner", "width": 0.04}],
+                              "outputs": ["nope"]})
+    assert {"defects[0].ball", "defects[1].width", "outputs[0]"} <= set(errors)
+
+
+def test_sample_cap_is_a_setting(monkeypatch):
+    small = {"simulation": {"duration": 1.0, "sample_rate": 50000}}
+    load_scenario(small)
+    monkeypatch.setenv("BENCH_MAX_SAMPLES_PER_CHANNEL", "10000")
+    get_settings.cache_clear()
+    try:
+        assert "simulation.duration" in error_locations(small)
+    finally:
+        monkeypatch.delenv("BENCH_MAX_SAMPLES_PER_CHANNEL")
+        get_settings.cache_clear()
+
+
+def test_json_round_trip_and_content_hash():
+    s = load_scenario({"defects": [{"location": "outer", "lambda": 0.3}], "simulation": {"seed": 3}})
+    again = Scenario.model_validate_json(s.canonical_json())
+    assert again == s and again.content_hash() == s.content_hash()
+    assert '"lambda":0.3' in s.canonical_json()
+    other = load_scenario({"defects": [{"location": "outer", "lambda": 0.3}], "simulation": {"seed": 4}})
+    assert other.content_hash() != s.content_hash()
+    # Defaults written out or left implicit are the same scenario.
+    assert load_scenario({"operation": {"speed_hz": 10}}).content_hash() == load_scenario({}).content_hash()
