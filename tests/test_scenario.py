@@ -102,3 +102,13 @@ def test_json_round_trip_and_content_hash():
     assert other.content_hash() != s.content_hash()
     # Defaults written out or left implicit are the same scenario.
     assert load_scenario({"operation": {"speed_hz": 10}}).content_hash() == load_scenario({}).content_hash()
+
+
+def test_every_example_is_a_valid_prescribed_scenario():
+    from tests.helpers import EXAMPLES
+
+    paths = sorted(EXAMPLES.glob("*.json"))
+    assert len(paths) == 5
+    for path in paths:
+        scenario = load_scenario(path)
+        assert scenario.operation.mode == "prescribed" and scenario.defects, path.name

@@ -1,0 +1,216 @@
+"""Reproduce the validation figures (docs/*.png) and the results table of docs/validation.md.
+
+    make figures        # or: .venv/bin/python docs/make_figures.py
+
+Every number in the table between the ``results`` markers of validation.md is computed here.
+"""
+
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+from scipy.optimize import fsolve
+from scipy.signal import butter, find_peaks, hilbert, sosfiltfilt
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from app.engine import fault_frequencies, simulate  # noqa: E402
+from app.scenario import load_scenario  # noqa: E402
+
+DOCS = ROOT / "docs"
+EXAMPLES = ROOT / "examples"
+PAPER = fault_frequencies(9, 0.00794, 0.03932, 10.0)
+
+
+def example(name, **simulation):
+    scenario = load_scenario(EXAMPLES / f"{name}.json").model_dump(mode="json")
+    scenario["simulation"].update(simulation)
+    return scenario
+
+
+def envelope(x, fs, band=(1000.0, 4500.0)):
+    sos = butter(4, band, btype="band", fs=fs, output="sos")
+    env = np.abs(hilbert(sosfiltfilt(sos, x)))
+    return env - env.mean()
+
+
+def envelope_spectrum(x, fs, pad=8):
+    env = envelope(x, fs)
+    spectrum = np.abs(np.fft.rfft(env * np.hanning(env.size), pad * env.size)) / env.size
+    return np.fft.rfftfreq(pad * env.size, 1 / fs), spectrum
+
+
+def peak_in(freqs, spectrum, lo, hi):
+    inside = (freqs >= lo) & (freqs <= hi)
+    return float(freqs[inside][np.argmax(spectrum[inside])])
+
+
+def impacts(x, fs, spacing):
+    env = envelope(x, fs)
+    peaks, _ = find_peaks(env, height=0.3 * env.max(), distance=int(spacing * fs))
+    return peaks / fs
+
+
+def pulses(channel, time):
+    on = np.diff(np.concatenate([[0], (channel != 0).astype(int), [0]]))
+    dt = time[1] - time[0]
+    return [(time[s], time[e - 1] + dt) for s, e in zip(np.flatnonzero(on == 1), np.flatnonzero(on == -1))]
+
+
+def save(fig, name):
+    fig.savefig(DOCS / name, dpi=110)
+    print(f"wrote docs/{name}")
+
+
+def case_a(rows):
+    fig = Figure(figsize=(11, 9), layout="constrained")
+    axes = fig.subplots(3, 2, width_ratios=[1.3, 1])
+    theory = {"outer": ("BPFO", PAPER.bpfo, 35.94), "inner": ("BPFI", PAPER.bpfi, 54.09),
+              "ball": ("EDF", PAPER.edf, 47.45)}
+    for (location, (label, f_theory, f_paper)), (ax_t, ax_f) in zip(theory.items(), axes):
+        scenario = example(f"case_a_{location}")
+        scenario["outputs"] = ["acc_x", "ball_release_4"]
+        r = simulate(scenario)
+        t, acc = r["time"], r["acc_x"]
+        freqs, spectrum = envelope_spectrum(acc, r.sample_rate)
+        f_sim = peak_in(freqs, spectrum, 0.9 * f_theory, 1.1 * f_theory)
+        if location == "ball":
+            # Strikes on the outer and the inner race alternate with different strengths, which
+            # biases envelope maxima; the released deformation marks each strike exactly.
+            label_spacing = "A ball: spall strikes (released-deformation pulses)"
+            spacing = np.median(np.diff([s for s, _ in pulses(r["ball_release_4"], t)]))
+        else:
+            label_spacing = f"A {location}: impulse spacing"
+            spacing = np.median(np.diff(impacts(acc, r.sample_rate, 0.5 / f_theory)))
+        rows.append((f"A {location}: envelope peak {label}", f"{f_theory:.3f} Hz", f"{f_paper} Hz",
+                     f"{f_sim:.3f} Hz", f"{100 * (f_sim / f_theory - 1):+.2f} %"))
+        if location != "inner":
+            rows.append((label_spacing, f"{1 / f_theory:.4f} s", "", f"{spacing:.4f} s",
+                         f"{100 * (spacing * f_theory - 1):+.2f} %"))
+        window = (t >= 5.0) & (t < 5.2)
+        ax_t.plot(t[window], acc[window], lw=0.6, color="tab:blue")
+        ax_t.set_title(f"Case A, {location} defect: acc_x, 5.0-5.2 s", fontsize=10)
+        ax_t.set(xlabel="time [s]", ylabel="acc_x [m/s²]")
+        shown = freqs < 200
+        ax_f.plot(freqs[shown], spectrum[shown], lw=0.7, color="k")
+        for k in (1, 2, 3):
+            ax_f.axvline(k * f_theory, color="tab:red", ls="--", lw=0.8)
+        if location == "inner":
+            ax_f.axvline(10.0, color="tab:green", ls=":", lw=1.0)
+            for s in (-10.0, 10.0):
+                ax_f.axvline(f_theory + s, color="tab:orange", ls=":", lw=0.8)
+        if location == "ball":
+            for s in (-PAPER.ftf, PAPER.ftf):
+                ax_f.axvline(f_theory + s, color="tab:orange", ls=":", lw=0.8)
+        ax_f.set_title(f"envelope spectrum: peak {f_sim:.2f} Hz; {label} {f_theory:.2f} Hz ×1-3 dashed",
+                       fontsize=10)
+        ax_f.set(xlabel="frequency [Hz]", ylabel="envelope amplitude [m/s²]")
+    save(fig, "case_a.png")
+
+
+def case_b(rows):
+    scenario = example("case_b_two_outer", duration=2.0, sample_rate=50000)
+    scenario["outputs"] = ["acc_x", "acc_sensor"] + [f"ball_release_{j}" for j in range(1, 10)]
+    r = simulate(scenario)
+    t = r["time"]
+    tau = math.radians(30) / (2 * math.pi * PAPER.ftf)
+    times = impacts(r["acc_sensor"], r.sample_rate, 0.004)
+    gaps = np.diff(times)
+    measured = np.median(gaps[gaps > 0.5 / PAPER.bpfo])
+    rows.append(("B: delay between the impacts of a pair", f"{tau:.4f} s", "0.0208 s", f"{measured:.4f} s",
+                 f"{100 * (measured / tau - 1):+.2f} %"))
+    fig = Figure(figsize=(11, 5), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    window = (t >= 1.0) & (t < 1.12)
+    ax1.plot(t[window], r["acc_sensor"][window], lw=0.5)
+    for x in times[(times >= 1.0) & (times < 1.12)]:
+        ax1.axvline(x, color="tab:red", ls="--", lw=0.7)
+    ax1.set(title=f"Case B: two outer-race defects at 255° and 285°; pair delay {measured:.4f} s "
+                  f"(theory {tau:.4f} s)", ylabel="acc_sensor [m/s²]")
+    for j in range(1, 10):
+        ax2.plot(t[window], 1e6 * r[f"ball_release_{j}"][window], lw=0.8, label=f"ball {j}")
+    ax2.set(xlabel="time [s]", ylabel="released deformation [µm]")
+    ax2.legend(ncol=9, fontsize=7, loc="upper right")
+    save(fig, "case_b.png")
+
+
+def case_c(rows):
+    r = simulate(example("case_c_rectangular", duration=0.4, sample_rate=200000))
+    t = r["time"]
+    (start, end), = pulses(r["ball_release_7"], t)
+    cage = (1 - 0.00794 / 0.03932) * math.pi
+    theory = 2 * math.asin(0.00015 / (0.03932 + 0.00794)) / cage
+    rows.append(("C: rectangular release, duration", f"{1e3 * theory:.3f} ms", "2.6 ms",
+                 f"{1e3 * (end - start):.3f} ms", f"{100 * ((end - start) / theory - 1):+.2f} %"))
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    window = (t >= start - 1e-3) & (t < end + 3e-3)
+    for ax, name, scale, unit in [(axes[0], "ball_release_7", 1e6, "µm"), (axes[1], "acc_sensor", 1, "m/s²"),
+                                  (axes[2], "acc_y", 1, "m/s²")]:
+        ax.plot(1e3 * t[window], scale * r[name][window], lw=0.8)
+        ax.set(ylabel=f"{name} [{unit}]")
+        for edge in (start, end):
+            ax.axvline(1e3 * edge, color="tab:red", ls="--", lw=0.7)
+    axes[0].set_title(f"Case C: Hr1 defect B = 0.15 mm at 270°, 1 Hz; ball 7 inside for "
+                      f"{1e3 * (end - start):.3f} ms (theory {1e3 * theory:.3f} ms)")
+    axes[2].set_xlabel("time [ms]")
+    save(fig, "case_c.png")
+
+
+def static_deflection(rows):
+    g, ms, ks, mp, kp, mr, kr, kb = 9.80665, 3.2638, 7.42e7, 6.638, 1.51e7, 1.0, 8.8826e9, 1.89e10
+    theta = 2 * np.pi * np.arange(9) / 9
+    for load in (-2000.0, -30000.0, -80000.0):
+        def equations(z):
+            xs, ys, xp, yp, yb = z * 1e-6
+            d = np.maximum((xs - xp) * np.cos(theta) + (ys - yp) * np.sin(theta), 0)
+            fx, fy = np.sum(kb * d**1.5 * np.cos(theta)), np.sum(kb * d**1.5 * np.sin(theta))
+            return np.array([ks * xs + fx, ks * ys + fy - load + ms * g, kp * xp - fx,
+                             (kp + kr) * yp - kr * yb - fy + mp * g, kr * (yb - yp) + mr * g]) / 1e3
+        z = fsolve(equations, np.array([0, -300, 0, -300, -300.0]) * abs(load) / 30000, xtol=1e-12) * 1e-6
+        r = simulate({"operation": {"mode": "prescribed", "load_n": load},
+                      "simulation": {"duration": 0.2, "sample_rate": 20000}, "outputs": ["ys", "yp"]})
+        static = z[1] - z[3]
+        sim = float(np.mean(r["ys"] - r["yp"]))
+        rows.append((f"static deflection y_s - y_p at {load / 1e3:g} kN", f"{1e6 * static:.3f} µm", "",
+                     f"{1e6 * sim:.3f} µm", f"{100 * (sim / static - 1):+.2f} %"))
+
+
+def convergence(rows):
+    for location in ("outer", "inner", "ball"):
+        values = []
+        for h in (5e-6, 2.5e-6, 1.25e-6):
+            r = simulate({"operation": {"mode": "prescribed"}, "defects": [{"location": location}],
+                          "simulation": {"duration": 0.5, "internal_step": h}, "outputs": ["acc_x"]})
+            values.append(float(np.sqrt(np.mean(r["acc_x"] ** 2))))
+        rows.append((f"convergence, {location}: RMS acc_x at h = 5 / 2.5 / 1.25 µs",
+                     "change < 1 % per halving", "", " / ".join(f"{v:.4f}" for v in values),
+                     f"{100 * (values[0] / values[1] - 1):+.3f} %, {100 * (values[1] / values[2] - 1):+.3f} %"))
+
+
+def main():
+    rows = []
+    for name, value, theory in [("BPFO", PAPER.bpfo, "35.913"), ("BPFI", PAPER.bpfi, "54.087"),
+                                ("BSF", PAPER.bsf, "23.751"), ("FTF", PAPER.ftf, "3.990"), ("EDF", PAPER.edf, "47.502")]:
+        rows.append((f"{name} at 10 Hz, eq. 38-42 vs bench-model.md", f"{theory} Hz", "", f"{value:.4f} Hz",
+                     f"{100 * (value / float(theory) - 1):+.4f} %"))
+    static_deflection(rows)
+    case_a(rows)
+    case_b(rows)
+    case_c(rows)
+    convergence(rows)
+    table = ["| check | theory | paper | simulated | deviation |", "|---|---|---|---|---|"]
+    table += ["| " + " | ".join(row) + " |" for row in rows]
+    text = (DOCS / "validation.md").read_text()
+    new = re.sub(r"(<!-- results:start -->\n).*?(<!-- results:end -->)",
+                 lambda m: m.group(1) + "\n".join(table) + "\n" + m.group(2), text, flags=re.S)
+    (DOCS / "validation.md").write_text(new)
+    print("\n".join(table))
+
+
+if __name__ == "__main__":
+    main()

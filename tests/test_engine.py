@@ -1,0 +1,214 @@
+"""The engine's contract: convergence, determinism, profiles, progress, cancellation, failures."""
+
+import math
+
+import numpy as np
+import pytest
+
+from app.engine import (
+    ENGINE_VERSION, SimulationCancelled, SimulationDiverged, UnsupportedScenario, simulate,
+)
+from app.engine.decimation import Decimator, antialias_taps
+from app.scenario import load_scenario
+from tests.helpers import prescribed, pulse_intervals
+
+CAGE_RATIO = (1 - 0.00794 / 0.03932) / 2
+DEFECTS = {
+    "outer": {"location": "outer"},
+    "inner": {"location": "inner"},
+    "ball": {"location": "ball"},
+}
+
+
+def rms(x):
+    return float(np.sqrt(np.mean(x**2)))
+
+
+@pytest.mark.parametrize("location", ["outer", "inner", "ball"])
+def test_halving_the_internal_step_changes_the_rms_of_acc_x_by_less_than_1_percent(location):
+    runs = [simulate(prescribed([DEFECTS[location]], simulation={"duration": 0.3, "internal_step": h},
+                                outputs=["acc_x"]))
+            for h in (5e-6, 2.5e-6)]
+    assert runs[0].internal_step == 5e-6 and runs[1].internal_step == 2.5e-6
+    coarse, fine = (rms(r["acc_x"]) for r in runs)
+    assert abs(coarse / fine - 1) < 0.01
+
+
+def test_the_default_step_is_within_a_percent_of_a_four_times_finer_one():
+    scenario = prescribed([DEFECTS["outer"]], simulation={"duration": 0.3}, outputs=["acc_x", "acc_sensor"])
+    default = simulate(scenario)
+    scenario["simulation"]["internal_step"] = default.internal_step / 4
+    fine = simulate(scenario)
+    for channel in ("acc_x", "acc_sensor"):
+        error = rms(default[channel] - fine[channel]) / rms(fine[channel])
+        assert error < 0.01, channel
+
+
+def test_same_scenario_and_seed_give_the_same_bits():
+    scenario = prescribed([{"location": "inner"}], bearing={"slip": {"mode": "random", "angle": 0.02}},
+                          noise={"snr_db": 10}, simulation={"duration": 0.2, "seed": 7})
+    a, b = simulate(scenario), simulate(scenario)
+    assert a.channels.keys() == b.channels.keys()
+    for name in a.channels:
+        assert a[name].tobytes() == b[name].tobytes(), name
+    assert a.scenario_hash == b.scenario_hash == load_scenario(scenario).content_hash()
+
+
+def release_starts(seed=0, mode="random", fraction=0.0):
+    scenario = prescribed([{"location": "outer"}],
+                          bearing={"slip": {"mode": mode, "angle": 0.02, "fraction": fraction}},
+                          simulation={"duration": 1.0, "seed": seed, "sample_rate": 100000},
+                          outputs=[f"ball_release_{j}" for j in range(1, 10)])
+    r = simulate(scenario)
+    return np.sort([s for j in range(1, 10) for s, _ in pulse_intervals(r[f"ball_release_{j}"], r["time"])])
+
+
+def test_random_slip_moves_impacts_by_a_seeded_jitter_of_the_expected_size():
+    nominal = release_starts(mode="off")
+    seed0, again, seed1 = release_starts(0), release_starts(0), release_starts(1)
+    assert np.array_equal(seed0, again)
+    assert len(seed0) == len(seed1) == len(nominal)
+    assert not np.array_equal(seed0, seed1)
+    # A ball in the load zone is shifted by eps * phi_slip / 2, eps in [0, 1]: earlier impacts by
+    # up to 0.01 rad of cage angle.
+    shift = nominal - seed0
+    max_shift = 0.01 / (2 * math.pi * 10 * CAGE_RATIO)
+    assert shift.min() >= -1e-5 and shift.max() <= max_shift + 1e-5
+    assert np.std(shift) > 0.1 * max_shift  # really random, not constant
+    fixed = nominal - release_starts(mode="fixed", fraction=1.0)
+    assert np.allclose(fixed, max_shift, atol=2e-5)  # fixed: always the full shift
+
+
+def test_speed_ramp_integrates_the_cage_angle():
+    # 5 -> 15 Hz in 1 s: the cage angle is the integral of the speed, not omega_c * t.
+    scenario = prescribed([{"location": "outer", "angle_deg": 270}],
+                          operation={"mode": "prescribed", "speed_profile": [[0, 5], [1, 15]]},
+                          simulation={"duration": 1.0, "sample_rate": 100000},
+                          outputs=["omega"] + [f"ball_release_{j}" for j in range(1, 10)])
+    r = simulate(scenario)
+    t = r["time"]
+    assert r["omega"] == pytest.approx(2 * np.pi * (5 + 10 * t), rel=1e-12)
+    for j in range(1, 10):
+        for start, _ in pulse_intervals(r[f"ball_release_{j}"], t):
+            turned = 2 * np.pi * CAGE_RATIO * (5 * start + 5 * start**2)  # integral of omega_c
+            ball = (2 * np.pi * (j - 1) / 9 + turned) % (2 * np.pi)
+            # The first sample inside the defect: at most one sample period of cage travel past it.
+            one_sample = 2 * np.pi * CAGE_RATIO * (5 + 10 * start) / 100000
+            assert 0 <= ball - np.deg2rad(270) < one_sample * 1.001
+
+
+def test_load_profile_is_applied_exactly_and_the_shaft_follows_it():
+    scenario = prescribed(operation={"mode": "prescribed", "load_profile": [[0, -10000], [0.1, -10000], [0.3, -30000]]},
+                          simulation={"duration": 0.5, "sample_rate": 20000}, outputs=["load", "ys", "yp"])
+    r = simulate(scenario)
+    expected = np.interp(r["time"], [0, 0.1, 0.3], [-10000, -10000, -30000])
+    assert np.array_equal(r["load"], expected) or r["load"] == pytest.approx(expected, rel=1e-12)
+    late = r["time"] > 0.4
+    early = r["time"] < 0.09
+    # Three times the load: the shaft sinks about three times as far (the springs dominate).
+    ratio = np.mean(r["ys"][late]) / np.mean(r["ys"][early])
+    assert 2.8 < ratio < 3.1
+
+
+def test_two_coincident_defects_release_twice_as_much():
+    one = simulate(prescribed([{"location": "outer", "shape": "hr1"}], simulation={"duration": 0.1},
+                              outputs=["ball_release_7"]))
+    two = simulate(prescribed([{"location": "outer", "shape": "hr1"}] * 2, simulation={"duration": 0.1},
+                              outputs=["ball_release_7"]))
+    assert one["ball_release_7"].max() > 0
+    assert two["ball_release_7"] == pytest.approx(2 * one["ball_release_7"], rel=1e-12)
+
+
+def test_result_provenance_time_base_and_record_window():
+    r = simulate(prescribed(simulation={"duration": 0.3, "record_from": 0.1, "sample_rate": 25000},
+                            outputs=["acc_x", "fy"]))
+    assert list(r.channels) == ["time", "acc_x", "fy"]
+    assert r.engine_version == ENGINE_VERSION and r.sample_rate == 25000
+    assert r["time"][0] == pytest.approx(0.1) and r["time"].size == 5000
+    assert np.diff(r["time"]) == pytest.approx(np.full(4999, 1 / 25000))
+    assert r.wall_time > 0 and r.internal_steps * r.internal_step >= 0.3
+    assert r.info()["units"]["fy"] == "N"
+
+
+def test_measurement_noise_has_the_requested_snr():
+    base = prescribed([{"location": "outer"}], simulation={"duration": 0.5}, outputs=["acc_x", "acc_sensor"])
+    clean = simulate(base)
+    noisy = simulate({**base, "noise": {"snr_db": 6.0, "channels": ["acc_x"]}})
+    noise = noisy["acc_x"] - clean["acc_x"]
+    snr = 10 * np.log10(np.var(clean["acc_x"]) / np.var(noise))
+    assert snr == pytest.approx(6.0, abs=0.2)
+    assert np.array_equal(noisy["acc_sensor"], clean["acc_sensor"])  # only the listed channels
+
+
+def test_progress_is_reported_and_returning_false_cancels():
+    seen = []
+    simulate(prescribed(simulation={"duration": 0.3}), progress=seen.append)
+    assert len(seen) > 3 and seen == sorted(seen) and seen[-1] == 1.0
+    calls = []
+
+    def stop_at_half(fraction):
+        calls.append(fraction)
+        return fraction < 0.5
+
+    with pytest.raises(SimulationCancelled, match="cancelled at t ="):
+        simulate(prescribed(simulation={"duration": 0.3}), progress=stop_at_half)
+    assert calls[-1] >= 0.5 and calls[-1] < 1.0
+
+
+def test_a_diverging_simulation_stops_with_when_and_why():
+    # A resonator 100x stiffer with the step forced to 10 us is beyond RK4's stability limit.
+    scenario = prescribed(bearing={"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}},
+                          simulation={"duration": 0.5, "internal_step": 1e-5})
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = 0\.\d+ s") as info:
+        simulate(scenario)
+    assert 0 < info.value.time < 0.01
+
+
+def test_a_stiffer_resonator_gets_a_smaller_automatic_step():
+    stiff = {"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}}
+    default = simulate(prescribed(simulation={"duration": 0.01}))
+    r = simulate(prescribed(bearing=stiff, simulation={"duration": 0.01}))
+    assert r.internal_step < default.internal_step / 5
+    assert np.all(np.isfinite(r["acc_sensor"]))
+
+
+def test_bench_mode_is_refused_until_the_drive_exists():
+    with pytest.raises(UnsupportedScenario, match="operation.mode"):
+        simulate({})
+
+
+def test_decimation_passes_the_band_and_rejects_what_would_alias():
+    factor, fs = 5, 10000.0
+    taps = antialias_taps(factor)
+    n = 200000
+    t = np.arange(n) / (fs * factor)
+    gains = {}
+    for f in (0.1 * fs, 0.4 * fs, 0.5 * fs, 0.7 * fs, 1.3 * fs):
+        dec = Decimator(taps, factor, first=0, n_out=n // factor - 400, filtered=np.array([True]))
+        x = np.sin(2 * np.pi * f * t)[None, :]
+        for start in range(0, n, 7777):  # uneven chunks
+            dec.push(x[:, start:start + 7777], start)
+        assert dec.done
+        gains[f / fs] = rms(dec.out[0, 200:-200]) / rms(x[0])
+    assert gains[0.1] == pytest.approx(1, abs=1e-3) and gains[0.4] == pytest.approx(1, abs=2e-3)
+    for f in (0.5, 0.7, 1.3):
+        assert 20 * np.log10(gains[f]) < -55
+
+
+def test_decimation_is_aligned_and_independent_of_chunking():
+    factor = 4
+    taps = antialias_taps(factor)
+    x = np.random.default_rng(0).normal(size=(2, 5000))
+    outs = []
+    for chunk in (5000, 333, 1):
+        dec = Decimator(taps, factor, first=40, n_out=1000, filtered=np.array([True, False]))
+        for start in range(0, 5000, chunk):
+            dec.push(x[:, start:start + chunk], start)
+        outs.append(dec.out.copy())
+    assert np.allclose(outs[0], outs[1], rtol=0, atol=1e-12) and np.allclose(outs[0], outs[2], rtol=0, atol=1e-12)
+    assert np.array_equal(outs[0][1], x[1, 40:40 + 4 * 1000:4])  # point-sampled rows: exact samples
+    # A centred linear-phase filter: a smooth signal comes out where it went in.
+    smooth = np.sin(2 * np.pi * np.arange(5000) / 400.0)[None, :]
+    dec = Decimator(taps, factor, first=40, n_out=1000, filtered=np.array([True]))
+    dec.push(smooth, 0)
+    assert dec.out[0] == pytest.approx(smooth[0, 40:4040:4], abs=1e-3)
