@@ -15,10 +15,10 @@ from app.engine.decimation import Decimator, antialias_taps
 from app.engine.equilibrium import static_equilibrium
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.kernel import (
-    N_RECORD, STATUS_NOT_FINITE, STATUS_OK, integrate_chunk, profile_value, update_slip,
+    N_RECORD, N_STATE, STATUS_NOT_FINITE, STATUS_OK, integrate_chunk, profile_value, update_slip,
 )
 from app.engine.measurement import add_noise
-from app.engine.model import BearingModel, build_model, highest_mode
+from app.engine.model import G, P_CAGE_RATIO, P_MS, BearingModel, build_model, highest_mode
 from app.scenario.channels import BEARING_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import Scenario, load_scenario
 
@@ -130,8 +130,6 @@ def _slip_table(model: BearingModel, scenario: Scenario, total_time: float,
     """eps of every pass of every ball through the load zone, drawn up front from the seed."""
     if scenario.bearing.slip.mode != "random":
         return np.zeros((model.n_balls, 1))
-    from app.engine.model import P_CAGE_RATIO
-
     cage_turns = model.params[P_CAGE_RATIO] * np.max(model.speed_v) * total_time / (2 * math.pi)
     return rng.uniform(0.0, 1.0, (model.n_balls, int(cage_turns) + 3))
 
@@ -184,9 +182,10 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     eps = np.zeros(n_b)
     p = model.params
     load0 = profile_value(0.0, model.load_t, model.load_v)
-    # Slip offsets first (from the load direction), then the equilibrium they imply.
-    probe = np.zeros(11)
-    probe[1] = math.copysign(1e-9, load0 - p[0] * 9.80665)
+    # Slip offsets first (from the direction of the net load on the shaft), then the equilibrium
+    # they imply.
+    probe = np.zeros(N_STATE)
+    probe[1] = math.copysign(1e-9, load0 - p[P_MS] * G)
     update_slip(probe, p, model.ball_base_angles, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
     y = static_equilibrium(model, load0, offsets, cos_off, sin_off)
 
