@@ -212,3 +212,73 @@ def test_decimation_is_aligned_and_independent_of_chunking():
     dec = Decimator(taps, factor, first=40, n_out=1000, filtered=np.array([True]))
     dec.push(smooth, 0)
     assert dec.out[0] == pytest.approx(smooth[0, 40:4040:4], abs=1e-3)
+
+
+def test_each_ball_enters_the_load_zone_once_per_cage_turn():
+    from app.engine.kernel import update_slip
+    from app.engine.model import P_CAGE_RATIO, build_model
+
+    model = build_model(load_scenario(prescribed(bearing={"slip": {"mode": "random"}})))
+    n_b, p = model.n_balls, model.params
+    table = np.random.default_rng(0).uniform(size=(n_b, 40))
+    offsets = model.ball_base_angles.copy()
+    state = [np.zeros(n_b, dtype=np.int64), np.zeros(n_b, dtype=np.int64), np.zeros(n_b)]
+    turns = 12.3
+    for theta_s in np.linspace(0, 2 * np.pi * turns / p[P_CAGE_RATIO], 200000):
+        update_slip(theta_s, -30000.0, p, model.ball_base_angles, table, *state, offsets,
+                    np.cos(offsets), np.sin(offsets))
+    passes = state[1]
+    assert np.all((passes >= int(turns)) & (passes <= int(turns) + 1)), passes
+
+
+def test_a_slipping_bearing_under_a_small_load_starts_at_rest():
+    r = simulate(prescribed(operation={"mode": "prescribed", "load_n": -100},
+                            bearing={"slip": {"mode": "fixed", "fraction": 1.0}},
+                            simulation={"duration": 0.01}, outputs=["acc_y", "acc_x"]))
+    # Under -100 N the pedestal sags more than the shaft: the upper balls carry the load.  The
+    # equilibrium is solved with the offsets of those zones, so nothing jumps at t = 0 (the y
+    # acceleration was 2.3e-3 m/s^2 when the zones were guessed from the load alone).
+    assert abs(r["acc_y"][0]) < 1e-5
+    assert np.abs(r["acc_x"]).max() < 0.01
+
+
+def test_a_narrow_defect_at_high_speed_is_crossed_in_several_steps():
+    b, speed = 0.00015, 300.0
+    r = simulate(prescribed([{"location": "outer", "width": b, "shape": "hr1"}],
+                            operation={"mode": "prescribed", "speed_hz": speed},
+                            simulation={"duration": 0.05, "sample_rate": 1_000_000},
+                            outputs=[f"ball_release_{j}" for j in range(1, 10)]))
+    crossing = 2 * np.arcsin(b / (0.03932 + 0.00794)) / (2 * np.pi * speed * CAGE_RATIO)
+    assert r.internal_step <= crossing / 10
+    pulses = [e - s for j in range(1, 10) for s, e in pulse_intervals(r[f"ball_release_{j}"], r["time"])]
+    bpfo = 9 * speed * CAGE_RATIO
+    assert abs(len(pulses) - bpfo * 0.05) <= 9  # every pass seen (partial ones at the edges)
+    assert np.mean(pulses) == pytest.approx(crossing, rel=0.05)  # pulses are ~8 samples long
+
+
+def test_a_heavy_load_is_not_mistaken_for_a_runaway():
+    r = simulate(prescribed(operation={"mode": "prescribed", "load_n": -5e5},
+                            simulation={"duration": 0.02}, outputs=["ys", "yp"]))
+    assert r["yp"].mean() < -5e-3  # the static sag alone is over 5 mm
+
+
+def test_offsets_past_two_pi_still_meet_the_defect():
+    from app.engine.kernel import ball_releases
+    from app.engine.model import P_CAGE_RATIO, build_model
+
+    model = build_model(load_scenario(prescribed([{"location": "outer", "angle_deg": 0, "shape": "hr1"}])))
+    release = np.zeros(1)
+    # The cage 0.0005 rad short of a full turn, the ball offset past 2 pi (64 balls with slip):
+    # the ball sits 0.0005 rad inside the defect.
+    theta_s = -0.0005 / model.params[P_CAGE_RATIO]
+    for offset in (0.001, 2 * np.pi + 0.001, -2 * np.pi + 0.001):
+        ball_releases(theta_s, model.params, model.race_defects, model.ball_defects, np.array([offset]), release)
+        assert release[0] > 0, offset
+
+
+def test_the_record_ends_before_duration():
+    r = simulate(prescribed(simulation={"duration": 0.1, "sample_rate": 12000, "record_from": 0.00004}))
+    assert r["time"][0] >= 0.00004 and r["time"][-1] < 0.1
+    assert r["time"].size == 1199  # samples 1 .. 1199 of the 12 kHz grid
+    with pytest.raises(Exception, match="leaves no sample"):
+        load_scenario(prescribed(simulation={"duration": 0.01, "sample_rate": 100, "record_from": 0.009999}))

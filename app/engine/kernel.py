@@ -75,13 +75,13 @@ def ball_releases(theta_s, p, race, balldef, offsets, release):
             start += theta_s  # an inner-race defect turns with the shaft (eq. 14)
         span = race[r, R_SPAN]
         # One wrap per defect: offsets lie in [-0.1, 2 pi + 0.1) rad (base angle plus at most
-        # 0.1 rad of slip), so lead + offset needs at most one correction by 2 pi.
+        # 0.1 rad of slip), so lead + offset needs one or two corrections by 2 pi, no division.
         lead = wrap(cage - start)
         for j in range(offsets.size):
             phi = lead + offsets[j]
-            if phi >= TWO_PI:
+            while phi >= TWO_PI:
                 phi -= TWO_PI
-            elif phi < 0.0:
+            while phi < 0.0:
                 phi += TWO_PI
             if phi < span:
                 release[j] += race_release(phi, span, race[r, R_DEPTH], int(race[r, R_SHAPE]),
@@ -144,28 +144,38 @@ def derivatives(t, y, p, speed_t, speed_v, load_t, load_v, race, balldef,
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def update_slip(y, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off):
-    """Ball offsets with slip (eq. 6-7) for the coming step.
+def load_zone_side(load, p):
+    """+1 when the balls of the upper half carry the load, -1 for the lower half.
 
-    A ball is in the load zone when it lies within 90 degrees of the direction of the relative
-    shaft-pedestal displacement; on each entry it takes the next eps of its row of ``eps_table``
-    (mode random) or the fixed fraction.  Arrays ``in_zone``, ``passes``, ``eps`` carry the slip
-    state from step to step.
+    The sign of the static relative displacement y_s - y_p without contact: the shaft sags by
+    (F_y - m_s g) / K_s, the pedestal by -(m_p + m_R) g / K_p.  A kinematic criterion: it does
+    not jitter with the vibration, so each ball enters the zone exactly once per cage turn.
+    """
+    g = p[P_G]
+    bias = (load - p[P_MS] * g) / p[P_KS] + (p[P_MP] + p[P_MR]) * g / p[P_KP]
+    return 1.0 if bias >= 0.0 else -1.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def update_slip(theta_s, load, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off):
+    """Ball offsets with slip (eq. 6-7) for the coming step, at shaft angle ``theta_s`` and load ``load``.
+
+    A ball is in the load zone on the side of :func:`load_zone_side`; on each entry it takes the next eps of its row of ``eps_table``
+    (mode random) or the fixed fraction, and keeps it until its next entry.  Arrays ``in_zone``,
+    ``passes``, ``eps`` carry the slip state from step to step.
     """
     mode = int(p[P_SLIP_MODE])
     if mode == SLIP_OFF:
         return
-    u = y[0] - y[2]
-    v = y[1] - y[3]
-    direction = math.atan2(v, u) if (u != 0.0 or v != 0.0) else -0.5 * math.pi
-    cage = p[P_CAGE_RATIO] * y[10]
+    side = load_zone_side(load, p)
+    cage = p[P_CAGE_RATIO] * theta_s
     half_angle = 0.5 * p[P_SLIP_ANGLE]
     for j in range(base.size):
-        inside = math.cos(cage + base[j] - direction) > 0.0
+        inside = side * math.sin(cage + base[j]) > 0.0
         if inside and in_zone[j] == 0:
             passes[j] += 1
             if mode == SLIP_RANDOM:
-                eps[j] = eps_table[j, passes[j] % eps_table.shape[1]]
+                eps[j] = eps_table[j, min(passes[j], eps_table.shape[1] - 1)]
             else:
                 eps[j] = p[P_SLIP_FRACTION]
         in_zone[j] = 1 if inside else 0
@@ -202,7 +212,8 @@ def integrate_chunk(y, step0, n_steps, h, p, speed_t, speed_v, load_t, load_v, r
     half = 0.5 * h
     for i in range(n_steps):
         t = (step0 + i) * h
-        update_slip(y, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+        update_slip(y[10], profile_value(t, load_t, load_v), p, base, eps_table,
+                    in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t, y, p, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1)
         record[0, i] = omega
@@ -239,7 +250,8 @@ def integrate_chunk(y, step0, n_steps, h, p, speed_t, speed_v, load_t, load_v, r
             total += y[c]
         if not math.isfinite(total):
             return STATUS_NOT_FINITE, i + 1
-        if (abs(y[0] - y[2]) > limit or abs(y[1] - y[3]) > limit
-                or abs(y[2]) > limit or abs(y[3]) > limit):
+        # Relative displacements only: the absolute ones include the static sag, which a large
+        # load or a soft support legitimately makes large.
+        if abs(y[0] - y[2]) > limit or abs(y[1] - y[3]) > limit or abs(y[4] - y[3]) > limit:
             return STATUS_RUNAWAY, i + 1
     return STATUS_OK, n_steps

@@ -188,3 +188,22 @@ def highest_mode(model: BearingModel) -> float:
         + p[P_KP] / p[P_MP]
     )
     return math.sqrt(squares)
+
+
+def narrowest_crossing(model: BearingModel) -> float:
+    """Shortest time in s a ball needs to cross a defect at the highest speed of the profile.
+
+    Relative angular speeds: a ball runs over the outer race at the cage speed, over the inner
+    race at shaft minus cage speed, and a spall turns with the ball's spin.  ``inf`` without defects.
+    """
+    p = model.params
+    omega = float(np.max(model.speed_v))
+    if omega <= 0:
+        return math.inf
+    times = [math.inf]
+    for row in model.race_defects:
+        ratio = 1 - p[P_CAGE_RATIO] if row[R_INNER] > 0 else p[P_CAGE_RATIO]
+        times.append(row[R_SPAN] / (ratio * omega))
+    for row in model.ball_defects:
+        times.append(min(row[B_SPAN_OUTER], row[B_SPAN_INNER]) / (p[P_SPIN_RATIO] * omega))
+    return min(times)

@@ -15,22 +15,26 @@ from app.engine.decimation import Decimator, antialias_taps
 from app.engine.equilibrium import static_equilibrium
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.kernel import (
-    N_RECORD, N_STATE, STATUS_NOT_FINITE, STATUS_OK, integrate_chunk, profile_value, update_slip,
+    N_RECORD, STATUS_NOT_FINITE, STATUS_OK, integrate_chunk, profile_value, update_slip,
 )
 from app.engine.measurement import add_noise
-from app.engine.model import G, P_CAGE_RATIO, P_MS, BearingModel, build_model, highest_mode
+from app.engine.model import (
+    MAX_DISPLACEMENT, P_CAGE_RATIO, BearingModel, build_model, highest_mode, narrowest_crossing,
+)
 from app.scenario.channels import BEARING_CHANNELS, describe_channel, per_ball_channel
-from app.scenario.models import Scenario, load_scenario
+from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
 ENGINE_VERSION = "0.1.0"
 
 # Largest internal step, s, and the step per radian of the stiffest mode.  With the defaults the
 # stiffest mode is the resonator against the pedestal (~16 kHz); omega_max h = 0.55 (about 11 RK4
-# steps per period) keeps the RMS of acc_x within 0.4 % of a 5x finer step for every defect type
-# (docs/validation.md, convergence).
+# steps per period) keeps the RMS of acc_x within 0.4 % of a 4x finer step for every defect type
+# (docs/validation.md, convergence).  A ball must also take several steps to cross a defect, or
+# the impact times are quantised to the step (a narrow defect at high speed).
 MAX_INTERNAL_STEP = 5e-6
 STEP_PER_RADIAN = 0.55
+STEPS_PER_DEFECT_CROSSING = 10
 CHUNK_STEPS = 16384
 
 ProgressCallback = Callable[[float], bool | None]
@@ -100,12 +104,18 @@ class StepPlan:
 
 def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
     sim = scenario.simulation
-    max_step = sim.internal_step or min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model))
+    max_step = sim.internal_step or min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model),
+                                        narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING)
     factor = max(1, math.ceil(1.0 / (sim.sample_rate * max_step) - 1e-9))
-    h = 1.0 / (sim.sample_rate * factor)
-    first = round(sim.record_from * sim.sample_rate) * factor
-    n_out = round((sim.duration - sim.record_from) * sim.sample_rate)
-    return StepPlan(h=h, factor=factor, first=first, n_out=max(n_out, 1))
+    if factor > MAX_STEPS_PER_SAMPLE:
+        raise UnsupportedScenario(
+            f"the internal step {max_step:.3g} s needs {factor} steps per output sample (limit "
+            f"{MAX_STEPS_PER_SAMPLE}): raise simulation.sample_rate to at least "
+            f"{math.ceil(1 / (MAX_STEPS_PER_SAMPLE * max_step))} Hz"
+        )
+    first, end = record_window(sim.record_from, sim.duration, sim.sample_rate)
+    return StepPlan(h=1.0 / (sim.sample_rate * factor), factor=factor, first=first * factor,
+                    n_out=end - first)
 
 
 def _record_rows(outputs: list[str], n_balls: int) -> tuple[list[str], np.ndarray]:
@@ -130,6 +140,7 @@ def _slip_table(model: BearingModel, scenario: Scenario, total_time: float,
     """eps of every pass of every ball through the load zone, drawn up front from the seed."""
     if scenario.bearing.slip.mode != "random":
         return np.zeros((model.n_balls, 1))
+    # A ball enters the zone once per cage turn; column 0 is never used (passes start at 1).
     cage_turns = model.params[P_CAGE_RATIO] * np.max(model.speed_v) * total_time / (2 * math.pi)
     return rng.uniform(0.0, 1.0, (model.n_balls, int(cage_turns) + 3))
 
@@ -182,11 +193,9 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     eps = np.zeros(n_b)
     p = model.params
     load0 = profile_value(0.0, model.load_t, model.load_v)
-    # Slip offsets first (from the direction of the net load on the shaft), then the equilibrium
-    # they imply.
-    probe = np.zeros(N_STATE)
-    probe[1] = math.copysign(1e-9, load0 - p[P_MS] * G)
-    update_slip(probe, p, model.ball_base_angles, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+    # Slip offsets at t = 0 first, then the equilibrium they imply.
+    update_slip(0.0, load0, p, model.ball_base_angles, eps_table,
+                in_zone, passes, eps, offsets, cos_off, sin_off)
     y = static_equilibrium(model, load0, offsets, cos_off, sin_off)
 
     n_rows = N_RECORD + (2 * n_b if rows.size and rows.max() >= N_RECORD else 0)
@@ -202,7 +211,7 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
         if status != STATUS_OK:
             t_fail = (step + done) * plan.h
             why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else
-                   "the relative displacement exceeded 5 mm (runaway)")
+                   f"a displacement exceeded {MAX_DISPLACEMENT * 1e3:g} mm (runaway)")
             raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
         decimator.push(record[rows, :n], step)
         step += n

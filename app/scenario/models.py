@@ -224,6 +224,17 @@ class Loading(_Model):
     """Electro-hydraulic loading system and load controller (bench mode; section 4)."""
 
 
+# Internal steps per output sample at most: the anti-aliasing filter has about 36 taps per step.
+MAX_STEPS_PER_SAMPLE = 4096
+
+
+def record_window(record_from: float, duration: float, sample_rate: float) -> tuple[int, int]:
+    """Output sample indices [first, end): every k with record_from <= k / sample_rate < duration."""
+    first = math.ceil(record_from * sample_rate - 1e-9)
+    end = math.ceil(duration * sample_rate - 1e-9)
+    return first, end
+
+
 class SimulationSettings(_Model):
     duration: float = Field(1.0, gt=0, description="total simulated time, s (the record ends here)")
     sample_rate: float = Field(
@@ -245,15 +256,20 @@ class SimulationSettings(_Model):
     def _check_record(self) -> SimulationSettings:
         settings = get_settings()
         errors = []
-        if self.record_from >= self.duration:
+        first, end = record_window(self.record_from, self.duration, self.sample_rate)
+        if end <= first:
             errors.append((("record_from",), self.record_from,
-                           f"record_from {self.record_from:g} s must be before the end of the "
-                           f"simulation (duration {self.duration:g} s)"))
+                           f"record_from {self.record_from:g} s leaves no sample before the end of "
+                           f"the simulation (duration {self.duration:g} s at {self.sample_rate:g} Hz)"))
         elif (self.duration - self.record_from) * self.sample_rate > settings.max_samples_per_channel:
             n = (self.duration - self.record_from) * self.sample_rate
             errors.append((("duration",), self.duration,
                            f"record of {n:.0f} samples per channel exceeds the limit of "
                            f"{settings.max_samples_per_channel} (duration - record_from) x sample_rate"))
+        if self.internal_step is not None and self.internal_step * self.sample_rate * MAX_STEPS_PER_SAMPLE < 1:
+            errors.append((("internal_step",), self.internal_step,
+                           f"internal_step {self.internal_step:g} s is more than {MAX_STEPS_PER_SAMPLE} "
+                           f"steps per output sample at {self.sample_rate:g} Hz"))
         if self.duration > settings.max_simulated_seconds:
             errors.append((("duration",), self.duration,
                            f"duration {self.duration:g} s exceeds the limit of "
