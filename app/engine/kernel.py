@@ -15,6 +15,10 @@ Tricks, each cheap to verify:
   side, so every RK stage sees the same ODE and the result is deterministic.
 * Accelerations and contact forces are recorded from the first RK stage, which evaluates the
   right-hand side at the sample point anyway: no finite differences, no extra evaluation.
+* Helpers are ``inline="always"``: called as functions, numba increments and decrements the
+  reference count of every array argument on every call, which cost 60 % of the run time.
+  ``error_model="numpy"`` drops the zero-division checks of the divisions (a division by zero gives
+  inf/NaN, which the divergence check reports).
 
 The kernel runs ``n_steps`` steps per call and keeps all state in arrays owned by the caller, so
 the caller can report progress, stop between chunks, and later couple drive and loading states
