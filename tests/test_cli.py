@@ -45,7 +45,7 @@ def test_simulate_reads_standard_input(tmp_path):
         ('{"operation": {"mode": "prescribed"}, "simulation": {"duration": 30, "sample_rate": 100000}}',
          "simulation.duration"),
         ("{not json", "is not valid JSON"),
-        ("{}", "operation.mode 'bench'"),
+        ('{"drive": {"resistance": 0}}', "drive.resistance"),
     ],
 )
 def test_bad_input_gives_one_line_a_non_zero_exit_and_no_file(tmp_path, text, expected):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app.engine import (
-    ENGINE_VERSION, SimulationCancelled, SimulationDiverged, UnsupportedScenario, simulate,
+    ENGINE_VERSION, SimulationCancelled, SimulationDiverged, simulate,
 )
 from app.engine.decimation import Decimator, antialias_taps
 from app.scenario import load_scenario
@@ -170,11 +170,6 @@ def test_a_stiffer_resonator_gets_a_smaller_automatic_step():
     r = simulate(prescribed(bearing=stiff, simulation={"duration": 0.01}))
     assert r.internal_step < default.internal_step / 5
     assert np.all(np.isfinite(r["acc_sensor"]))
-
-
-def test_bench_mode_is_refused_until_the_drive_exists():
-    with pytest.raises(UnsupportedScenario, match="operation.mode"):
-        simulate({})
 
 
 def test_decimation_passes_the_band_and_rejects_what_would_alias():

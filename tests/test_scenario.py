@@ -67,6 +67,19 @@ def test_catalog_designation_fills_geometry_and_explicit_fields_win():
         ({"outputs": ["acc_x", "acc_z"]}, "outputs[1]", "unknown channel 'acc_z'"),
         ({"outputs": ["ball_force_10"]}, "outputs[0]", "has 9 balls"),
         ({"noise": {"snr_db": 10, "channels": ["accx"]}}, "noise.channels[0]", "unknown channel"),
+        ({"operation": {"mode": "prescribed"}, "outputs": ["motor_current"]}, "outputs[0]", "only in operation.mode 'bench'"),
+        ({"drive": {"motor_inertia": 0}}, "drive.motor_inertia", "greater than 0"),
+        ({"drive": {"load_inertia": -1}}, "drive.load_inertia", "greater than 0"),
+        ({"drive": {"resistance": 0}}, "drive.resistance", "greater than 0"),
+        ({"drive": {"inductance": math.inf}}, "drive.inductance", "finite number"),
+        ({"drive": {"controller": {"gain": -5}}}, "drive.controller.gain", "greater than 0"),
+        ({"drive": {"controller": {"integral_time": 0}}}, "drive.controller.integral_time", "greater than 0"),
+        ({"drive": {"preset": "tesla"}}, "drive.preset", "Input should be 'paper'"),
+        ({"loading": {"piston_area": 0}}, "loading.piston_area", "greater than 0"),
+        ({"loading": {"volume": -0.1}}, "loading.volume", "greater than 0"),
+        ({"loading": {"bulk_modulus": 0}}, "loading.bulk_modulus", "greater than 0"),
+        ({"loading": {"controller": {"gain": math.nan}}}, "loading.controller.gain", "finite number"),
+        ({"loading": {"loop": "pressure"}}, "loading.loop", "'force' or 'position'"),
     ],
 )
 def test_each_invalid_field_is_named_with_its_reason(data, location, reason):
@@ -91,6 +104,17 @@ def test_sample_cap_is_a_setting(monkeypatch):
     finally:
         monkeypatch.delenv("BENCH_MAX_SAMPLES_PER_CHANNEL")
         get_settings.cache_clear()
+
+
+def test_rig_presets_fill_the_library_values_and_fields_override_them():
+    s = load_scenario({"drive": {"controller": {"gain": 50}}, "loading": {"loop": "position"}})
+    assert s.drive.controller.gain == 50 and s.drive.controller.integral_time == 0.5
+    assert s.drive.torque_constant == 0.01 and s.drive.inductance == 0.5
+    assert s.drive.torsional_stiffness(0.00794, 0.03932) == pytest.approx(7.52e3, rel=1e-3)
+    assert s.loading.loop == "position" and s.loading.position_per_newton == 1.643e-5
+    assert s.loading.hydraulic_natural_frequency() == pytest.approx(156, rel=0.01)
+    assert "motor_current" in s.outputs  # bench mode records the drive by default
+    assert "motor_current" not in load_scenario({"operation": {"mode": "prescribed"}}).outputs
 
 
 def test_json_round_trip_and_content_hash():

@@ -5,8 +5,12 @@ import math
 import numpy as np
 from scipy.optimize import root
 
-from app.engine.kernel import N_STATE, contact_forces
-from app.engine.model import P_G, P_KB, P_KP, P_KR, P_KS, P_MP, P_MR, P_MS, BearingModel
+from app.engine.kernel import FRICTION_SPEED, N_STATE, N_STATE_BENCH, contact_forces
+from app.engine.model import (
+    C_GAIN, C_LIMIT, C_TI, P_G, P_KB, P_KP, P_KR, P_KS, P_MP, P_MR, P_MS, Q_AP, Q_CM, Q_KC, Q_KE,
+    Q_KENV, Q_KF, Q_KSHAFT, Q_KSV, Q_KT, Q_LOAD_PID, Q_MU, Q_PITCH_RADIUS, Q_POSITION_LOOP,
+    Q_POSITION_PER_NEWTON, Q_R, Q_SPEED_PID, Q_TL, BearingModel,
+)
 
 
 def static_equilibrium(model: BearingModel, load: float, offsets, cos_off, sin_off,
@@ -53,3 +57,34 @@ def static_equilibrium(model: BearingModel, load: float, offsets, cos_off, sin_o
     y[:5] = xs, ys, xp, yp, yp - mr * g / kr
     y[10] = theta_s
     return y
+
+
+def rig_steady_state(model: BearingModel, omega: float, load: float, contact_force: float) -> np.ndarray:
+    """Drive and loading states (``y[11:24]``) holding ``omega`` (rad/s) and ``load`` (N) at rest.
+
+    Motor and bearing side turn together (no twist rate); the shaft carries the load and friction
+    torques; the piston has compressed the load spring to ``load``; each controller's integrator
+    holds the output that this needs, with zero error in the force loop.
+    """
+    q = model.rig
+    s = np.zeros(N_STATE_BENCH - N_STATE)
+    torque = q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * math.tanh(omega / FRICTION_SPEED)
+    current = (q[Q_CM] * omega + torque) / q[Q_KT]
+    voltage = q[Q_R] * current + q[Q_KE] * omega
+    s[0], s[1], s[2], s[3] = current, omega, torque / q[Q_KSHAFT], omega
+    s[4] = _integral_for(voltage, 0.0, q, Q_SPEED_PID)
+    piston = load / q[Q_KENV]
+    pressure = load / q[Q_AP]
+    flow = q[Q_KC] * pressure
+    s[6], s[8], s[9] = flow, pressure, piston
+    error = load * q[Q_POSITION_PER_NEWTON] - piston if q[Q_POSITION_LOOP] else 0.0
+    s[11] = _integral_for(flow / q[Q_KSV] / q[Q_KF], error, q, Q_LOAD_PID)
+    return s
+
+
+def _integral_for(output: float, error: float, q: np.ndarray, c: int) -> float:
+    """Integrator state of the PID at ``q[c:]`` whose output is ``output`` at a constant ``error``."""
+    if abs(output) > q[c + C_LIMIT]:
+        raise RuntimeError(f"the steady state needs {output:.4g}, beyond the controller's output "
+                           f"limit {q[c + C_LIMIT]:.4g}")
+    return q[c + C_TI] * (output / q[c + C_GAIN] - error)

@@ -1,10 +1,21 @@
-"""Numba kernel of the 5-DoF defective-bearing model (paper eq. 1-37), fixed-step RK4.
+"""Numba kernel of the bench: 5-DoF defective bearing (paper eq. 1-37), and in bench mode the DC
+drive and the electro-hydraulic loading (eq. 43-58) in the same fixed-step RK4 loop.
 
-State vector ``y`` (float64[N_STATE]):
+State vector ``y`` (float64[N_STATE], or float64[N_STATE_BENCH] in bench mode):
 
     0-4   x_s, y_s, x_p, y_p, y_b           displacements, m
     5-9   their velocities                  m/s
     10    theta_s, shaft angle              rad (cage and ball-spin angles are fixed multiples)
+    11-16 motor current A, motor speed rad/s, shaft twist rad, bearing-side speed rad/s,
+          speed controller integral and derivative-filter states
+    17-23 valve flow m^3/s and its rate, load pressure Pa, piston position m and velocity m/s,
+          load controller integral and derivative-filter states
+
+In prescribed mode the speed and load are profiles of time; in bench mode they are the outputs of
+the drive (omega_s, state 14) and of the load spring (k (x_piston) + c v_piston), and the profiles
+are the controllers' set-points.  The coupling is one-way for the load (the shaft's micrometre
+motion does not feed back into the cylinder) and two-way for the speed (the bearing's contact force
+sets the friction torque the drive sees).
 
 Tricks, each cheap to verify:
 
@@ -35,10 +46,22 @@ from app.engine.model import (
     P_CAGE_RATIO, P_CLEARANCE, P_G, P_KB, P_KP, P_KR, P_KS, P_MAX_DISPLACEMENT, P_MP, P_MR, P_MS,
     P_RP, P_RR, P_RS, P_SLIP_ANGLE, P_SLIP_FRACTION, P_SLIP_MODE, P_SPIN_RATIO,
     R_DEPTH, R_INNER, R_PHI1, R_PHI2, R_SHAPE, R_SPAN, R_START, SLIP_OFF, SLIP_RANDOM,
+    P_BENCH, Q_AP, Q_BC, Q_BETA, Q_CENV, Q_CM, Q_CSHAFT, Q_JL, Q_JM, Q_KC, Q_KE, Q_KENV, Q_KF,
+    Q_KSHAFT, Q_KSV, Q_KT, Q_L, Q_LOAD_PID, Q_MT, Q_MU, Q_PITCH_RADIUS, Q_POSITION_LOOP,
+    Q_POSITION_PER_NEWTON, Q_R, Q_SPEED_PID, Q_TL, Q_VT, Q_WSV, Q_ZSV,
+    C_GAIN, C_LIMIT, C_ND, C_OPEN, C_OPEN_OUTPUT, C_TD, C_TI,
 )
 from app.engine.shapes import race_release
 
 N_STATE = 11
+# Bench mode appends the drive and loading states:
+S_CURRENT, S_MOTOR_SPEED, S_TWIST, S_SHAFT_SPEED, S_SPEED_I, S_SPEED_D = 11, 12, 13, 14, 15, 16
+S_FLOW, S_FLOW_RATE, S_PRESSURE, S_PISTON, S_PISTON_SPEED, S_LOAD_I, S_LOAD_D = 17, 18, 19, 20, 21, 22, 23
+N_STATE_BENCH = 24
+# Rows of the bench channels in the record, after the N_RECORD bearing rows (BENCH_CHANNELS order).
+N_RECORD_BENCH = 11
+# Bearing friction torque is mu |f| D_p/2 tanh(omega / FRICTION_SPEED): smooth through standstill.
+FRICTION_SPEED = 0.5  # rad/s
 # Rows of the internal-rate record, in the order of BEARING_CHANNELS; per-ball rows follow:
 # released deformation of balls 1..n_b, then contact force of balls 1..n_b.
 N_RECORD = 14
@@ -125,13 +148,95 @@ def contact_forces(u, v, theta_s, p, race, balldef, offsets, cos_off, sin_off, r
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def derivatives(t, y, p, speed_t, speed_v, load_t, load_v, race, balldef,
-                offsets, cos_off, sin_off, release, force, dydt):
-    """Right-hand side of eq. 1 with prescribed speed and load; returns (f_x, f_y, F_y, omega_s)."""
+def pid(error, integral, filtered, q, c):
+    """Modelica-style PID with output limit and anti-windup by conditional integration.
+
+    While the output is limited and the error drives it further into the limit, the integrator
+    holds.  (Back-calculation would store the excess in the integrator; with the library's
+    T_i = 800 s of the load loop it then takes hours to bleed off.)  Parameters at ``q[c + C_*]``.
+    Returns (limited output, d integral / dt, d filter / dt).
+    """
+    if q[c + C_OPEN] > 0.0:
+        return q[c + C_OPEN_OUTPUT], 0.0, 0.0
+    k, ti, td = q[c + C_GAIN], q[c + C_TI], q[c + C_TD]
+    derivative = 0.0
+    d_filtered = 0.0
+    if td > 0.0:
+        nd = q[c + C_ND]
+        derivative = nd * (error - filtered)
+        d_filtered = nd / td * (error - filtered)
+    u = k * (error + integral / ti + derivative)
+    limit = q[c + C_LIMIT]
+    limited = min(max(u, -limit), limit)
+    d_integral = 0.0 if (limited != u and error * u > 0.0) else error
+    return limited, d_integral, d_filtered
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def load_spring_force(y, q):
+    """Force in the load path, N: the radial load F_y on the shaft in bench mode."""
+    return q[Q_KENV] * y[S_PISTON] + q[Q_CENV] * y[S_PISTON_SPEED]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dydt, aux):
+    """Drive (eq. 43-47) and loading (eq. 48-58) with their controllers, into ``dydt[11:]``.
+
+    ``aux`` receives motor voltage, valve current, shaft torque, speed and load commands.
+    """
+    omega_command = profile_value(t, speed_t, speed_v)
+    voltage, d_si, d_sd = pid((omega_command - y[S_SHAFT_SPEED]) / TWO_PI, y[S_SPEED_I], y[S_SPEED_D],
+                              q, Q_SPEED_PID)
+    current, motor, shaft = y[S_CURRENT], y[S_MOTOR_SPEED], y[S_SHAFT_SPEED]
+    torque = q[Q_KSHAFT] * y[S_TWIST] + q[Q_CSHAFT] * (motor - shaft)
+    friction = q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * math.tanh(shaft / FRICTION_SPEED)
+    dydt[S_CURRENT] = (voltage - q[Q_R] * current - q[Q_KE] * motor) / q[Q_L]
+    dydt[S_MOTOR_SPEED] = (q[Q_KT] * current - q[Q_CM] * motor - torque) / q[Q_JM]
+    dydt[S_TWIST] = motor - shaft
+    dydt[S_SHAFT_SPEED] = (torque - q[Q_TL] - friction) / q[Q_JL]
+    dydt[S_SPEED_I] = d_si
+    dydt[S_SPEED_D] = d_sd
+
+    load_command = profile_value(t, load_t, load_v)
+    force = load_spring_force(y, q)
+    if q[Q_POSITION_LOOP] > 0.0:
+        error = load_command * q[Q_POSITION_PER_NEWTON] - y[S_PISTON]
+    else:
+        error = load_command - force
+    u, d_li, d_ld = pid(error, y[S_LOAD_I], y[S_LOAD_D], q, Q_LOAD_PID)
+    valve_current = q[Q_KF] * u
+    w = q[Q_WSV]
+    dydt[S_FLOW] = y[S_FLOW_RATE]
+    dydt[S_FLOW_RATE] = w * w * (q[Q_KSV] * valve_current - y[S_FLOW]) - 2.0 * q[Q_ZSV] * w * y[S_FLOW_RATE]
+    flow = y[S_FLOW] - q[Q_KC] * y[S_PRESSURE]
+    dydt[S_PRESSURE] = 4.0 * q[Q_BETA] / q[Q_VT] * (flow - q[Q_AP] * y[S_PISTON_SPEED])
+    dydt[S_PISTON] = y[S_PISTON_SPEED]
+    dydt[S_PISTON_SPEED] = (q[Q_AP] * y[S_PRESSURE] - q[Q_BC] * y[S_PISTON_SPEED] - force) / q[Q_MT]
+    dydt[S_LOAD_I] = d_li
+    dydt[S_LOAD_D] = d_ld
+    aux[0] = voltage
+    aux[1] = valve_current
+    aux[2] = torque
+    aux[3] = omega_command
+    aux[4] = load_command
+    return force, shaft
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                offsets, cos_off, sin_off, release, force, dydt, aux):
+    """Right-hand side of eq. 1, and of the drive and loading in bench mode.
+
+    Returns (f_x, f_y, F_y, omega_s): contact force, radial load and shaft speed at t.
+    """
     fx, fy = contact_forces(y[0] - y[2], y[1] - y[3], y[10], p, race, balldef,
                             offsets, cos_off, sin_off, release, force)
-    load = profile_value(t, load_t, load_v)
-    omega = profile_value(t, speed_t, speed_v)
+    if p[P_BENCH] > 0.0:
+        load, omega = rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v,
+                                      math.sqrt(fx * fx + fy * fy), dydt, aux)
+    else:
+        load = profile_value(t, load_t, load_v)
+        omega = profile_value(t, speed_t, speed_v)
     g = p[P_G]
     ms, rs, ks = p[P_MS], p[P_RS], p[P_KS]
     mp, rp, kp = p[P_MP], p[P_RP], p[P_KP]
@@ -191,7 +296,7 @@ def update_slip(theta_s, load, p, base, eps_table, in_zone, passes, eps, offsets
 
 
 @njit(cache=True, error_model="numpy")
-def integrate_chunk(y, step0, n_steps, h, p, speed_t, speed_v, load_t, load_v, race, balldef,
+def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                     base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record):
     """Advance ``y`` in place by ``n_steps`` RK4 steps of ``h`` s from t = step0 h.
 
@@ -211,15 +316,18 @@ def integrate_chunk(y, step0, n_steps, h, p, speed_t, speed_v, load_t, load_v, r
     tmp = np.empty(n)
     release = np.empty(nb)
     force = np.empty(nb)
-    record_balls = record.shape[0] > N_RECORD
+    aux = np.zeros(5)
+    bench = p[P_BENCH] > 0.0
+    ball_row = N_RECORD + (N_RECORD_BENCH if bench else 0)
+    record_balls = record.shape[0] > ball_row
     limit = p[P_MAX_DISPLACEMENT]
     half = 0.5 * h
     for i in range(n_steps):
         t = (step0 + i) * h
-        update_slip(y[10], profile_value(t, load_t, load_v), p, base, eps_table,
-                    in_zone, passes, eps, offsets, cos_off, sin_off)
-        fx, fy, load, omega = derivatives(t, y, p, speed_t, speed_v, load_t, load_v, race, balldef,
-                                          offsets, cos_off, sin_off, release, force, k1)
+        load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
+        update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+        fx, fy, load, omega = derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                                          offsets, cos_off, sin_off, release, force, k1, aux)
         record[0, i] = omega
         record[1, i] = load
         record[2, i] = k1[5] - k1[7]
@@ -231,23 +339,35 @@ def integrate_chunk(y, step0, n_steps, h, p, speed_t, speed_v, load_t, load_v, r
             record[7 + c, i] = y[c]
         record[12, i] = fx
         record[13, i] = fy
+        if bench:
+            record[N_RECORD, i] = y[S_CURRENT]
+            record[N_RECORD + 1, i] = aux[0]
+            record[N_RECORD + 2, i] = y[S_MOTOR_SPEED]
+            record[N_RECORD + 3, i] = aux[2]
+            record[N_RECORD + 4, i] = aux[3]
+            record[N_RECORD + 5, i] = aux[1]
+            record[N_RECORD + 6, i] = y[S_FLOW]
+            record[N_RECORD + 7, i] = y[S_PRESSURE]
+            record[N_RECORD + 8, i] = y[S_PISTON]
+            record[N_RECORD + 9, i] = y[S_PISTON_SPEED]
+            record[N_RECORD + 10, i] = aux[4]
         if record_balls:
             for j in range(nb):
-                record[N_RECORD + j, i] = release[j]
-                record[N_RECORD + nb + j, i] = force[j]
+                record[ball_row + j, i] = release[j]
+                record[ball_row + nb + j, i] = force[j]
 
         for c in range(n):
             tmp[c] = y[c] + half * k1[c]
-        derivatives(t + half, tmp, p, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, k2)
+        derivatives(t + half, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                    offsets, cos_off, sin_off, release, force, k2, aux)
         for c in range(n):
             tmp[c] = y[c] + half * k2[c]
-        derivatives(t + half, tmp, p, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, k3)
+        derivatives(t + half, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                    offsets, cos_off, sin_off, release, force, k3, aux)
         for c in range(n):
             tmp[c] = y[c] + h * k3[c]
-        derivatives(t + h, tmp, p, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, k4)
+        derivatives(t + h, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                    offsets, cos_off, sin_off, release, force, k4, aux)
         total = 0.0
         for c in range(n):
             y[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])

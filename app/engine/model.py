@@ -24,7 +24,18 @@ P_KB, P_CLEARANCE, P_G = 9, 10, 11
 P_CAGE_RATIO, P_SPIN_RATIO = 12, 13
 P_SLIP_MODE, P_SLIP_ANGLE, P_SLIP_FRACTION = 14, 15, 16
 P_MAX_DISPLACEMENT = 17
-N_PARAMS = 18
+P_BENCH = 18  # 1.0: drive and loading states are integrated (operation.mode "bench")
+N_PARAMS = 19
+
+# Layout of the rig parameter vector ``q`` (bench mode): drive, speed controller, loading, load
+# controller.  Controllers share one layout, at offsets Q_SPEED_PID and Q_LOAD_PID.
+(Q_JM, Q_CM, Q_KT, Q_KE, Q_R, Q_L, Q_KSHAFT, Q_CSHAFT, Q_JL, Q_TL, Q_MU, Q_PITCH_RADIUS,
+ Q_KF, Q_KSV, Q_WSV, Q_ZSV, Q_AP, Q_VT, Q_BETA, Q_MT, Q_BC, Q_KC, Q_KENV, Q_CENV,
+ Q_POSITION_LOOP, Q_POSITION_PER_NEWTON) = range(26)
+Q_SPEED_PID, Q_LOAD_PID = 26, 33
+# Controller fields, relative to its offset.
+C_GAIN, C_TI, C_TD, C_ND, C_LIMIT, C_OPEN, C_OPEN_OUTPUT = range(7)
+N_RIG_PARAMS = 40
 
 SLIP_OFF, SLIP_FIXED, SLIP_RANDOM = 0, 1, 2
 
@@ -117,6 +128,7 @@ class BearingModel:
     Attributes
     ----------
     params : float64[N_PARAMS], see the ``P_*`` indices
+    rig : float64[N_RIG_PARAMS], drive and loading (bench mode; zeros otherwise), ``Q_*`` indices
     race_defects : float64[n, 7], see the ``R_*`` columns
     ball_defects : float64[n, 6], see the ``B_*`` columns
     ball_base_angles : float64[n_b], 2 pi (j - 1) / n_b, rad
@@ -125,6 +137,7 @@ class BearingModel:
     """
 
     params: np.ndarray
+    rig: np.ndarray
     race_defects: np.ndarray
     ball_defects: np.ndarray
     ball_base_angles: np.ndarray
@@ -136,6 +149,38 @@ class BearingModel:
     @property
     def n_balls(self) -> int:
         return self.ball_base_angles.size
+
+
+def _controller(q: np.ndarray, offset: int, controller, open_loop: bool, open_output: float) -> None:
+    q[offset + C_GAIN] = controller.gain
+    q[offset + C_TI] = controller.integral_time
+    q[offset + C_TD] = controller.derivative_time
+    q[offset + C_ND] = controller.derivative_filter
+    q[offset + C_LIMIT] = controller.output_limit
+    q[offset + C_OPEN] = 1.0 if open_loop else 0.0
+    q[offset + C_OPEN_OUTPUT] = open_output
+
+
+def rig_params(scenario: Scenario) -> np.ndarray:
+    """The drive and loading of a bench-mode scenario as the ``q`` vector."""
+    d, ld, b = scenario.drive, scenario.loading, scenario.bearing
+    q = np.zeros(N_RIG_PARAMS)
+    k_shaft = d.torsional_stiffness(b.ball_diameter, b.pitch_diameter)
+    q[[Q_JM, Q_CM, Q_KT, Q_KE, Q_R, Q_L]] = (d.motor_inertia, d.motor_damping, d.torque_constant,
+                                             d.back_emf_constant, d.resistance, d.inductance)
+    q[[Q_KSHAFT, Q_CSHAFT, Q_JL, Q_TL]] = k_shaft, d.shaft_damping_ratio * k_shaft, d.load_inertia, d.load_torque
+    q[Q_MU], q[Q_PITCH_RADIUS] = d.friction_coefficient, b.pitch_diameter / 2
+    q[[Q_KF, Q_KSV, Q_WSV, Q_ZSV]] = (ld.amplifier_gain, ld.valve_gain, ld.valve_natural_frequency,
+                                      ld.valve_damping)
+    q[[Q_AP, Q_VT, Q_BETA, Q_MT, Q_BC, Q_KC]] = (ld.piston_area, ld.volume, ld.bulk_modulus,
+                                                 ld.piston_mass, ld.piston_damping, ld.leakage)
+    q[Q_KENV], q[Q_CENV] = ld.load_spring_stiffness, ld.load_spring_damping
+    q[Q_POSITION_LOOP] = 1.0 if ld.loop == "position" else 0.0
+    q[Q_POSITION_PER_NEWTON] = ld.position_per_newton
+    # The load controller's output limit is a voltage; the speed controller's, the motor voltage.
+    _controller(q, Q_SPEED_PID, d.controller, d.control == "open_loop", d.open_loop_voltage)
+    _controller(q, Q_LOAD_PID, ld.controller, ld.control == "open_loop", ld.open_loop_voltage)
+    return q
 
 
 def build_model(scenario: Scenario) -> BearingModel:
@@ -150,6 +195,7 @@ def build_model(scenario: Scenario) -> BearingModel:
     p[P_SLIP_MODE] = {"off": SLIP_OFF, "fixed": SLIP_FIXED, "random": SLIP_RANDOM}[b.slip.mode]
     p[P_SLIP_ANGLE], p[P_SLIP_FRACTION] = b.slip.angle, b.slip.fraction
     p[P_MAX_DISPLACEMENT] = MAX_DISPLACEMENT
+    p[P_BENCH] = 1.0 if scenario.operation.mode == "bench" else 0.0
 
     races = [race_defect_row(d, b.ball_diameter, b.pitch_diameter)
              for d in scenario.defects if isinstance(d, RaceDefect)]
@@ -160,6 +206,7 @@ def build_model(scenario: Scenario) -> BearingModel:
     load_t, load_v = profile_arrays(op.load_profile, op.load_n, 1.0)
     return BearingModel(
         params=p,
+        rig=rig_params(scenario) if p[P_BENCH] else np.zeros(N_RIG_PARAMS),
         race_defects=np.array(races).reshape(-1, 7),
         ball_defects=np.array(balls).reshape(-1, 6),
         ball_base_angles=2 * math.pi * np.arange(b.n_balls) / b.n_balls,
@@ -187,7 +234,30 @@ def highest_mode(model: BearingModel) -> float:
         + p[P_KS] / p[P_MS]
         + p[P_KP] / p[P_MP]
     )
+    q = model.rig
+    if p[P_BENCH]:
+        k_h = 4 * q[Q_BETA] * q[Q_AP] ** 2 / q[Q_VT]
+        squares += (q[Q_KSHAFT] * (1 / q[Q_JM] + 1 / q[Q_JL]) + q[Q_WSV] ** 2
+                    + (k_h + q[Q_KENV]) / q[Q_MT])
     return math.sqrt(squares)
+
+
+def fastest_decay(model: BearingModel) -> float:
+    """Largest rate in 1/s of the overdamped (real) modes of the drive and loading, 0 without.
+
+    These limit the step by stability only (RK4 is stable for real lambda h > -2.78), not by
+    accuracy: the torsional shaft's damping c_S (1/J_M + 1/J_L) ~ 8e4 1/s, the armature R/L,
+    the piston's B_c/M_t and the controllers' derivative filters.
+    """
+    p, q = model.params, model.rig
+    if not p[P_BENCH]:
+        return 0.0
+    rates = [q[Q_CSHAFT] * (1 / q[Q_JM] + 1 / q[Q_JL]), q[Q_R] / q[Q_L], q[Q_BC] / q[Q_MT],
+             2 * q[Q_ZSV] * q[Q_WSV]]
+    for c in (Q_SPEED_PID, Q_LOAD_PID):
+        if q[c + C_TD] > 0:
+            rates.append(q[c + C_ND] / q[c + C_TD])
+    return max(rates)
 
 
 def narrowest_crossing(model: BearingModel) -> float:

@@ -12,16 +12,18 @@ from pathlib import Path
 import numpy as np
 
 from app.engine.decimation import Decimator, antialias_taps
-from app.engine.equilibrium import static_equilibrium
+from app.engine.equilibrium import rig_steady_state, static_equilibrium
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.kernel import (
-    N_RECORD, STATUS_NOT_FINITE, STATUS_OK, integrate_chunk, profile_value, update_slip,
+    N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, integrate_chunk,
+    profile_value, update_slip,
 )
 from app.engine.measurement import add_noise
 from app.engine.model import (
-    MAX_DISPLACEMENT, P_CAGE_RATIO, BearingModel, build_model, highest_mode, narrowest_crossing,
+    MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, fastest_decay, highest_mode,
+    narrowest_crossing,
 )
-from app.scenario.channels import BEARING_CHANNELS, describe_channel, per_ball_channel
+from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
@@ -35,6 +37,7 @@ ENGINE_VERSION = "0.1.0"
 MAX_INTERNAL_STEP = 5e-6
 STEP_PER_RADIAN = 0.55
 STEPS_PER_DEFECT_CROSSING = 10
+DECAY_STEP = 1.5  # lambda h for the fastest real mode: inside RK4's stability limit of 2.78
 CHUNK_STEPS = 16384
 
 ProgressCallback = Callable[[float], bool | None]
@@ -104,8 +107,10 @@ class StepPlan:
 
 def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
     sim = scenario.simulation
+    decay = fastest_decay(model)
     max_step = sim.internal_step or min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model),
-                                        narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING)
+                                        narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING,
+                                        DECAY_STEP / decay if decay > 0 else math.inf)
     factor = max(1, math.ceil(1.0 / (sim.sample_rate * max_step) - 1e-9))
     if factor > MAX_STEPS_PER_SAMPLE:
         raise UnsupportedScenario(
@@ -118,9 +123,10 @@ def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
                     n_out=end - first)
 
 
-def _record_rows(outputs: list[str], n_balls: int) -> tuple[list[str], np.ndarray]:
+def _record_rows(outputs: list[str], n_balls: int, bench: bool) -> tuple[list[str], np.ndarray]:
     """Requested channel names (``time`` excluded) and their rows in the kernel's record."""
-    base = {c.name: i for i, c in enumerate(BEARING_CHANNELS)}
+    base = {c.name: i for i, c in enumerate(BEARING_CHANNELS + BENCH_CHANNELS)}
+    ball_row = N_RECORD + (N_RECORD_BENCH if bench else 0)
     names, rows = [], []
     for name in dict.fromkeys(outputs):
         if name == "time":
@@ -130,7 +136,7 @@ def _record_rows(outputs: list[str], n_balls: int) -> tuple[list[str], np.ndarra
             rows.append(base[name])
         else:
             prefix, ball = split
-            rows.append(N_RECORD + (0 if prefix == "ball_release_" else n_balls) + ball - 1)
+            rows.append(ball_row + (0 if prefix == "ball_release_" else n_balls) + ball - 1)
         names.append(name)
     return names, np.array(rows, dtype=np.int64)
 
@@ -140,9 +146,28 @@ def _slip_table(model: BearingModel, scenario: Scenario, total_time: float,
     """eps of every pass of every ball through the load zone, drawn up front from the seed."""
     if scenario.bearing.slip.mode != "random":
         return np.zeros((model.n_balls, 1))
-    # A ball enters the zone once per cage turn; column 0 is never used (passes start at 1).
-    cage_turns = model.params[P_CAGE_RATIO] * np.max(model.speed_v) * total_time / (2 * math.pi)
+    # A ball enters the zone once per cage turn; column 0 is never used (passes start at 1).  In
+    # bench mode the speed may overshoot its command: room for 50 % more.
+    margin = 1.5 if model.params[P_BENCH] else 1.0
+    cage_turns = margin * model.params[P_CAGE_RATIO] * np.max(model.speed_v) * total_time / (2 * math.pi)
     return rng.uniform(0.0, 1.0, (model.n_balls, int(cage_turns) + 3))
+
+
+def _rig_start(scenario: Scenario, model: BearingModel, y, omega0, load0, offsets, cos_off, sin_off):
+    """Initial drive and loading states: at rest, or in the steady state of the commands."""
+    if scenario.operation.start == "rest":
+        return np.zeros(N_STATE_BENCH - N_STATE)
+    if scenario.drive.control != "pid" or scenario.loading.control != "pid":
+        raise UnsupportedScenario("operation.start 'steady' needs drive.control and loading.control 'pid'")
+    if scenario.loading.load_spring_stiffness == 0:
+        raise UnsupportedScenario("operation.start 'steady' needs loading.load_spring_stiffness > 0")
+    n_b = model.n_balls
+    fx, fy = contact_forces(y[0] - y[2], y[1] - y[3], 0.0, model.params, model.race_defects,
+                            model.ball_defects, offsets, cos_off, sin_off, np.empty(n_b), np.empty(n_b))
+    try:
+        return rig_steady_state(model, omega0, load0, math.hypot(fx, fy))
+    except RuntimeError as exc:
+        raise UnsupportedScenario(f"operation.start 'steady': {exc}") from None
 
 
 def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None = None) -> SimulationResult:
@@ -168,14 +193,10 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     started = wallclock.perf_counter()
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    if scenario.operation.mode != "prescribed":
-        raise UnsupportedScenario(
-            "operation.mode 'bench' (closed-loop drive and loading) is not available in engine "
-            f"{ENGINE_VERSION}; set operation.mode to 'prescribed'"
-        )
     model = build_model(scenario)
+    bench = scenario.operation.mode == "bench"
     plan = plan_steps(scenario, model)
-    names, rows = _record_rows(scenario.outputs, model.n_balls)
+    names, rows = _record_rows(scenario.outputs, model.n_balls, bench)
     taps = antialias_taps(plan.factor)
     filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
     decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered)
@@ -192,19 +213,24 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     passes = np.zeros(n_b, dtype=np.int64)
     eps = np.zeros(n_b)
     p = model.params
-    load0 = profile_value(0.0, model.load_t, model.load_v)
+    steady = not bench or scenario.operation.start == "steady"
+    omega0 = profile_value(0.0, model.speed_t, model.speed_v) if steady else 0.0
+    load0 = profile_value(0.0, model.load_t, model.load_v) if steady else 0.0
     # Slip offsets at t = 0 first, then the equilibrium they imply.
     update_slip(0.0, load0, p, model.ball_base_angles, eps_table,
                 in_zone, passes, eps, offsets, cos_off, sin_off)
     y = static_equilibrium(model, load0, offsets, cos_off, sin_off)
+    if bench:
+        y = np.concatenate([y, _rig_start(scenario, model, y, omega0, load0, offsets, cos_off, sin_off)])
 
-    n_rows = N_RECORD + (2 * n_b if rows.size and rows.max() >= N_RECORD else 0)
-    record = np.empty((n_rows, CHUNK_STEPS))
+    ball_row = N_RECORD + (N_RECORD_BENCH if bench else 0)
+    wants_balls = rows.size > 0 and rows.max() >= ball_row
+    record = np.empty((ball_row + (2 * n_b if wants_balls else 0), CHUNK_STEPS))
     step = 0
     while step < total_steps:
         n = min(CHUNK_STEPS, total_steps - step)
         status, done = integrate_chunk(
-            y, step, n, plan.h, p, model.speed_t, model.speed_v, model.load_t, model.load_v,
+            y, step, n, plan.h, p, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
             model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
             in_zone, passes, eps, offsets, cos_off, sin_off, record,
         )

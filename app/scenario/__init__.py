@@ -13,10 +13,14 @@ from app.scenario.models import (
     Slip,
     load_scenario,
 )
+from app.scenario.rig import Controller, Drive, Loading
 
 __all__ = [
     "BEARING_CATALOG",
     "BallDefect",
+    "Controller",
+    "Drive",
+    "Loading",
     "Bearing",
     "Body",
     "CatalogBearing",

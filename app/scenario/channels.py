@@ -31,6 +31,23 @@ BEARING_CHANNELS: tuple[Channel, ...] = (
     Channel("fy", "N", "total contact force, y", True),
 )
 
+# Drive and loading channels, recorded in operation.mode "bench" only (slow control signals,
+# sampled as they are).
+BENCH_CHANNELS: tuple[Channel, ...] = (
+    Channel("motor_current", "A", "DC motor armature current", False),
+    Channel("motor_voltage", "V", "DC motor terminal voltage (speed controller output, limited)", False),
+    Channel("motor_speed", "rad/s", "DC motor angular speed", False),
+    Channel("shaft_torque", "N m", "torque in the torsional shaft between motor and bearing", False),
+    Channel("speed_command", "rad/s", "speed set-point of the speed controller", False),
+    Channel("valve_current", "A", "servo valve current (load controller output, limited, amplified)", False),
+    Channel("valve_flow", "m^3/s", "servo valve output flow", False),
+    Channel("cylinder_pressure", "Pa", "load pressure P_L of the cylinder", False),
+    Channel("piston_position", "m", "cylinder piston displacement (along y)", False),
+    Channel("piston_velocity", "m/s", "cylinder piston velocity", False),
+    Channel("load_command", "N", "load set-point of the load controller", False),
+)
+DEFAULT_BENCH_OUTPUTS: tuple[str, ...] = ("motor_current", "motor_voltage", "motor_speed")
+
 PER_BALL_PREFIXES: dict[str, Channel] = {
     "ball_release_": Channel("ball_release_{j}", "m", "deformation released by defects at ball j", False),
     "ball_force_": Channel("ball_force_{j}", "N", "Hertz contact force of ball j", True),
@@ -51,7 +68,7 @@ def describe_channel(name: str) -> Channel:
     """Return the channel description for any valid channel name (``KeyError`` otherwise)."""
     if name == "time":
         return Channel("time", "s", "sample time", False)
-    for channel in BEARING_CHANNELS:
+    for channel in BEARING_CHANNELS + BENCH_CHANNELS:
         if channel.name == name:
             return channel
     split = per_ball_channel(name)

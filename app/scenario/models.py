@@ -19,7 +19,10 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.core.config import get_settings
 from app.scenario.catalog import lookup_bearing
-from app.scenario.channels import DEFAULT_OUTPUTS, describe_channel, per_ball_channel
+from app.scenario.channels import (
+    BENCH_CHANNELS, DEFAULT_BENCH_OUTPUTS, DEFAULT_OUTPUTS, describe_channel, per_ball_channel,
+)
+from app.scenario.rig import Drive, Loading
 
 
 class _Model(BaseModel):
@@ -187,6 +190,12 @@ class Operation(_Model):
         description="bench: closed-loop drive and loading track the commands; prescribed: the "
         "bearing sees exactly the given speed and load",
     )
+    start: Literal["rest", "steady"] = Field(
+        "rest",
+        description="bench mode only: rest = motor at standstill and cylinder unloaded at t = 0 "
+        "(the paper's start-up); steady = drive and loading start in the steady state of the "
+        "commands at t = 0, so no start-up needs simulating",
+    )
     speed_hz: float = Field(10.0, gt=0, le=1000, description="shaft speed command, Hz")
     load_n: float = Field(-30000.0, ge=-1e6, le=1e6, description="radial load on the shaft, N (negative = downward)")
     speed_profile: ProfilePoints | None = Field(
@@ -214,14 +223,6 @@ class Operation(_Model):
         if points is not None and any(abs(v) > 1e6 for _, v in points):
             raise ValueError("load_profile loads must lie in [-1e6, 1e6] N")
         return points
-
-
-class Drive(_Model):
-    """DC motor drive and speed controller (bench mode; bench-model.md section 3)."""
-
-
-class Loading(_Model):
-    """Electro-hydraulic loading system and load controller (bench mode; section 4)."""
 
 
 # Internal steps per output sample at most: the anti-aliasing filter has about 36 taps per step.
@@ -279,6 +280,7 @@ class SimulationSettings(_Model):
         return self
 
 
+_BENCH_NAMES = {c.name for c in BENCH_CHANNELS}
 _ACC_CHANNELS = ["acc_x", "acc_y", "acc_pedestal_x", "acc_pedestal_y", "acc_sensor"]
 
 
@@ -298,17 +300,22 @@ class Scenario(_Model):
     bearing: Bearing = Field(default_factory=Bearing)
     defects: list[Defect] = Field(default_factory=list, description="defects, summed per ball")
     operation: Operation = Field(default_factory=Operation)
-    drive: Drive = Field(default_factory=Drive)
-    loading: Loading = Field(default_factory=Loading)
+    drive: Drive = Field(default_factory=Drive, description="DC motor drive (bench mode)")
+    loading: Loading = Field(default_factory=Loading, description="electro-hydraulic loading (bench mode)")
     simulation: SimulationSettings = Field(default_factory=SimulationSettings)
     outputs: list[str] = Field(
         default_factory=lambda: list(DEFAULT_OUTPUTS),
-        description="channels to record (time is always recorded); per-ball channels as ball_force_3",
+        description="channels to record (time is always recorded); per-ball channels as "
+        "ball_force_3; default: the bearing channels, plus motor_current, motor_voltage and "
+        "motor_speed in bench mode",
     )
     noise: Noise = Field(default_factory=Noise)
 
     @model_validator(mode="after")
     def _check_consistency(self) -> Scenario:
+        bench = self.operation.mode == "bench"
+        if bench and "outputs" not in self.model_fields_set:
+            self.outputs = list(DEFAULT_OUTPUTS + DEFAULT_BENCH_OUTPUTS)
         errors: list[tuple[tuple, Any, str]] = []
         b = self.bearing
         if len(self.defects) > get_settings().max_defects:
@@ -330,6 +337,8 @@ class Scenario(_Model):
         for field, names in (("outputs", self.outputs), ("noise", self.noise.channels)):
             for i, name in enumerate(names):
                 problem = _channel_problem(name, b.n_balls)
+                if problem is None and not bench and name in _BENCH_NAMES:
+                    problem = f"channel {name!r} exists only in operation.mode 'bench'"
                 if problem:
                     loc = (field, i) if field == "outputs" else ("noise", "channels", i)
                     errors.append((loc, name, problem))

@@ -1,0 +1,152 @@
+"""Drive and loading systems of the bench (bench-model.md sections 3-4), for operation.mode "bench".
+
+Defaults are the paper's Modelica library (preset ``paper``); a preset fills every field a
+scenario leaves out, fields given explicitly win.  Values the library leaves implicit are chosen
+and explained in docs/decisions.md.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+# The library's force-to-position factor of the load loop, m/N.  It equals the inverse stiffness
+# of the load path the cylinder compresses (see docs/decisions.md), so it is also the default
+# load-spring stiffness.
+PAPER_POSITION_PER_NEWTON = 1.643e-5
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True)
+
+
+class Controller(_Model):
+    """A PID controller in the form of Modelica's Continuous.PID, with output limit and anti-windup.
+
+    u = k (e + 1/T_i integral(e) + T_d s / (1 + s T_d / N_d) e), limited to +-output_limit; the
+    integrator holds while the output is limited and the error pushes it further (anti-windup).
+    """
+
+    gain: float = Field(gt=0, description="proportional gain k (units per controller, see its loop)")
+    integral_time: float = Field(gt=0, description="integral time T_i, s")
+    derivative_time: float = Field(0.0, ge=0, description="derivative time T_d, s (0 = no D part)")
+    derivative_filter: float = Field(10.0, gt=0, description="derivative filter N_d, dimensionless")
+    output_limit: float = Field(gt=0, description="output limit, V (symmetric)")
+
+
+_DRIVE_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "motor_inertia": 0.01, "motor_damping": 0.1, "torque_constant": 0.01,
+        "back_emf_constant": 0.01, "resistance": 1.0, "inductance": 0.5,
+        "shaft_shear_modulus": 79e9, "shaft_length": 1.0, "shaft_damping_ratio": 0.034907,
+        "load_inertia": 0.005, "load_torque": 0.0, "friction_coefficient": 0.0015,
+        "controller": {"gain": 100.0, "integral_time": 0.5, "derivative_time": 0.0,
+                       "derivative_filter": 10.0, "output_limit": 1000.0},
+    },
+}
+
+_LOADING_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "amplifier_gain": 1.0, "valve_gain": 0.056, "valve_natural_frequency": 500.0,
+        "valve_damping": 0.7, "piston_area": 15.26e-4, "volume": 0.1072, "bulk_modulus": 7e8,
+        "piston_mass": 2.5, "piston_damping": 156.06, "leakage": 0.0,
+        "load_spring_stiffness": 1 / PAPER_POSITION_PER_NEWTON, "load_spring_damping": 0.0,
+        "loop": "force", "position_per_newton": PAPER_POSITION_PER_NEWTON,
+        # The library's position-loop gains (0.08 V/m) expressed per newton for the force loop;
+        # output limit = the valve's maximum flow 1.25e-3 m^3/s at 0.056 m^3/(s A) and 1 A/V.
+        "controller": {"gain": 0.08 * PAPER_POSITION_PER_NEWTON, "integral_time": 800.0,
+                       "derivative_time": 0.0, "derivative_filter": 10.0,
+                       "output_limit": 1.25e-3 / 0.056},
+    },
+}
+
+
+def _apply_preset(presets: dict[str, dict[str, Any]], data: Any) -> Any:
+    if not isinstance(data, dict):
+        return data
+    name = data.get("preset", "paper")
+    if not isinstance(name, str) or name not in presets:
+        return data  # the Literal field reports it
+    merged = {**presets[name], **data, "preset": name}
+    controller = data.get("controller", {})
+    if isinstance(controller, dict):
+        merged["controller"] = {**presets[name]["controller"], **controller}
+    return merged
+
+
+class Drive(_Model):
+    """DC motor, torsional shaft and speed controller (eq. 43-47)."""
+
+    preset: Literal["paper"] = Field("paper", description="parameter set filling the fields not given")
+    control: Literal["pid", "open_loop"] = Field(
+        "pid", description="pid: speed controller; open_loop: constant open_loop_voltage")
+    open_loop_voltage: float = Field(0.0, ge=-1e4, le=1e4, description="motor voltage in open loop, V")
+    motor_inertia: float = Field(gt=0, description="rotor inertia J_M, kg m^2")
+    motor_damping: float = Field(ge=0, description="viscous loss C_M, N m s/rad")
+    torque_constant: float = Field(gt=0, description="K_t, N m/A")
+    back_emf_constant: float = Field(gt=0, description="K_e, V s/rad")
+    resistance: float = Field(gt=0, description="armature resistance R, ohm")
+    inductance: float = Field(gt=0, description="armature inductance L_M, H")
+    shaft_stiffness: float | None = Field(
+        None, gt=0, description="torsional stiffness k_S, N m/rad (null = G pi D^4 / (32 l), D = D_p - D_b)")
+    shaft_shear_modulus: float = Field(gt=0, description="shear modulus G of the shaft, Pa")
+    shaft_length: float = Field(gt=0, description="shaft length l, m")
+    shaft_damping_ratio: float = Field(ge=0, description="c_S / k_S, s")
+    load_inertia: float = Field(gt=0, description="bearing-side inertia J_L (shaft, inner ring, hub), kg m^2")
+    load_torque: float = Field(ge=-1e4, le=1e4, description="constant load torque T_L, N m")
+    friction_coefficient: float = Field(
+        ge=0, le=0.1, description="bearing friction mu: torque mu |f| D_p / 2 from the contact force |f|")
+    controller: Controller = Field(description="speed controller, on the error in Hz; output in V")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_from_preset(cls, data: Any) -> Any:
+        return _apply_preset(_DRIVE_PRESETS, data)
+
+    def torsional_stiffness(self, ball_diameter: float, pitch_diameter: float) -> float:
+        """k_S in N m/rad: the given one, or that of a solid shaft of diameter D_p - D_b."""
+        if self.shaft_stiffness is not None:
+            return self.shaft_stiffness
+        d = pitch_diameter - ball_diameter
+        return self.shaft_shear_modulus * math.pi * d**4 / 32 / self.shaft_length
+
+
+class Loading(_Model):
+    """Servo amplifier, servo valve, valve-controlled cylinder and load controller (eq. 48-58).
+
+    The cylinder acts on the shaft through a load spring (the load path); the force in it is the
+    radial load F_y of eq. 1.
+    """
+
+    preset: Literal["paper"] = Field("paper", description="parameter set filling the fields not given")
+    control: Literal["pid", "open_loop"] = Field(
+        "pid", description="pid: load controller; open_loop: constant open_loop_voltage")
+    open_loop_voltage: float = Field(0.0, ge=-1e3, le=1e3, description="controller output in open loop, V")
+    loop: Literal["force", "position"] = Field(
+        description="force: closed on the measured load (load cell); position: on the piston "
+        "position, commanded as load x position_per_newton (the library)")
+    position_per_newton: float = Field(gt=0, description="force-to-position factor of the position loop, m/N")
+    amplifier_gain: float = Field(gt=0, description="servo amplifier K_f, A/V")
+    valve_gain: float = Field(gt=0, description="servo valve flow gain K_sv, m^3/(s A)")
+    valve_natural_frequency: float = Field(gt=0, description="omega_sv, rad/s")
+    valve_damping: float = Field(gt=0, description="xi_sv, dimensionless")
+    piston_area: float = Field(gt=0, description="A_p, m^2")
+    volume: float = Field(gt=0, description="total compressed volume V_t, m^3")
+    bulk_modulus: float = Field(gt=0, description="effective bulk modulus beta_e, Pa")
+    piston_mass: float = Field(gt=0, description="M_t, kg")
+    piston_damping: float = Field(ge=0, description="viscous damping B_c, N s/m")
+    leakage: float = Field(ge=0, description="flow-pressure coefficient K_c plus leakage, m^3/(s Pa)")
+    load_spring_stiffness: float = Field(ge=0, description="stiffness of the load path, N/m (0 = free piston)")
+    load_spring_damping: float = Field(ge=0, description="damping of the load path, N s/m")
+    controller: Controller = Field(description="load controller; output in V (force loop: per N, position: per m)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_from_preset(cls, data: Any) -> Any:
+        return _apply_preset(_LOADING_PRESETS, data)
+
+    def hydraulic_natural_frequency(self) -> float:
+        """omega_h = sqrt(4 beta_e A_p^2 / (V_t M_t)), rad/s (eq. 57)."""
+        return math.sqrt(4 * self.bulk_modulus * self.piston_area**2 / (self.volume * self.piston_mass))

@@ -1,0 +1,145 @@
+"""The coupled bench (operation.mode "bench"): drive, loading, controllers and their coupling."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from app.engine import fault_frequencies, simulate
+from app.scenario import load_scenario
+from tests.helpers import envelope_spectrum, pulse_intervals, spectral_peak
+
+PAPER = fault_frequencies(9, 0.00794, 0.03932, 10.0)
+CAGE_RATIO = (1 - 0.00794 / 0.03932) / 2
+OPEN_LOADING = {"control": "open_loop", "open_loop_voltage": 0.0}
+
+
+def bench(**sections) -> dict:
+    scenario = {"operation": {"mode": "bench"}}
+    scenario.update(sections)
+    return scenario
+
+
+def test_open_loop_motor_step_matches_the_linear_solution():
+    voltage = 100.0
+    scenario = bench(drive={"control": "open_loop", "open_loop_voltage": voltage, "friction_coefficient": 0.0},
+                     loading=OPEN_LOADING, simulation={"duration": 3.0, "sample_rate": 1000},
+                     outputs=["omega", "motor_current", "motor_speed"])
+    r = simulate(scenario)
+    d = load_scenario(scenario).drive
+    jm, cm, kt, ke, res, ind, jl = (d.motor_inertia, d.motor_damping, d.torque_constant,
+                                    d.back_emf_constant, d.resistance, d.inductance, d.load_inertia)
+    ks = d.torsional_stiffness(0.00794, 0.03932)
+    cs = d.shaft_damping_ratio * ks
+    # x = (i, omega_M, twist, omega_s): x' = A x + b U, from rest.
+    a = np.array([
+        [-res / ind, -ke / ind, 0, 0],
+        [kt / jm, -(cm + cs) / jm, -ks / jm, cs / jm],
+        [0, 1, 0, -1],
+        [0, cs / jl, ks / jl, -cs / jl],
+    ])
+    b = np.array([1 / ind, 0, 0, 0]) * voltage
+    inv = np.linalg.inv(a)
+    exact = np.array([inv @ (expm(a * t) - np.eye(4)) @ b for t in r["time"]])
+    for name, column in (("motor_current", 0), ("motor_speed", 1), ("omega", 3)):
+        error = np.max(np.abs(r[name] - exact[:, column])) / np.max(np.abs(exact[:, column]))
+        assert error < 0.01, (name, error)
+    assert r["omega"][-1] == pytest.approx(exact[-1, 3], rel=0.01) and r["omega"][-1] > 5
+
+
+@pytest.mark.parametrize("spring", [0.0, 60864.0])
+def test_hydraulic_open_loop_natural_frequency(spring):
+    scenario = bench(drive={"control": "open_loop"},
+                     loading={"control": "open_loop", "open_loop_voltage": 0.002, "piston_damping": 0.5,
+                              "load_spring_stiffness": spring},
+                     simulation={"duration": 2.0, "sample_rate": 2000}, outputs=["cylinder_pressure"])
+    r = simulate(scenario)
+    loading = load_scenario(scenario).loading
+    k_h = 4 * loading.bulk_modulus * loading.piston_area**2 / loading.volume
+    expected = np.sqrt((k_h + spring) / loading.piston_mass) / (2 * np.pi)
+    if spring == 0:
+        assert expected == pytest.approx(loading.hydraulic_natural_frequency() / (2 * np.pi))
+    late = r["time"] > 0.1  # after the valve has opened
+    pressure = r["cylinder_pressure"][late]
+    trend = np.polyval(np.polyfit(r["time"][late], pressure, 2), r["time"][late])
+    n = pressure.size
+    spectrum = np.abs(np.fft.rfft((pressure - trend) * np.hanning(n), 32 * n))
+    freqs = np.fft.rfftfreq(32 * n, 1 / r.sample_rate)
+    assert freqs[np.argmax(spectrum[1:]) + 1] == pytest.approx(expected, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def start_up():
+    """The paper's bench from rest: 10 Hz, -30 kN, library gains."""
+    return simulate(bench(simulation={"duration": 6.0, "sample_rate": 1000},
+                          outputs=["omega", "load", "motor_voltage", "motor_current", "speed_command", "load_command"]))
+
+
+def test_closed_loop_reaches_the_commands_within_half_a_percent(start_up):
+    r = start_up
+    settled = r["time"] > 5.0
+    assert np.mean(r["omega"][settled]) / (2 * np.pi) == pytest.approx(10.0, rel=0.005)
+    assert np.mean(r["load"][settled]) == pytest.approx(-30000.0, rel=0.005)
+    assert np.ptp(r["omega"][settled]) < 0.005 * 2 * np.pi * 10  # no sustained oscillation
+    assert np.all(r["speed_command"] == pytest.approx(2 * np.pi * 10)) and np.all(r["load_command"] == -30000)
+    assert np.max(np.abs(r["motor_voltage"])) <= 1000.0  # the library drive's 1 kV limit holds
+
+
+def test_commanded_steps_are_tracked_from_a_steady_start():
+    r = simulate(bench(operation={"mode": "bench", "start": "steady",
+                                  "speed_profile": [[0, 10], [0.5, 10], [0.51, 12]],
+                                  "load_profile": [[0, -30000], [0.5, -30000], [0.51, -20000]]},
+                       simulation={"duration": 5.0, "sample_rate": 1000}, outputs=["omega", "load"]))
+    before = r["time"] < 0.5
+    assert r["omega"][before] == pytest.approx(2 * np.pi * 10, rel=1e-4)  # steady from t = 0
+    assert r["load"][before] == pytest.approx(-30000, rel=1e-4)
+    settled = r["time"] > 4.5
+    assert np.mean(r["omega"][settled]) / (2 * np.pi) == pytest.approx(12.0, rel=0.005)
+    assert np.mean(r["load"][settled]) == pytest.approx(-20000.0, rel=0.005)
+
+
+def test_output_limit_is_respected_and_the_integrator_does_not_wind_up():
+    # 400 V can hold only ~6.4 Hz: the controller saturates for 2 s, then the command drops.
+    r = simulate(bench(drive={"controller": {"output_limit": 400.0}},
+                       operation={"mode": "bench", "speed_profile": [[0, 10], [2, 10], [2.001, 4]]},
+                       loading=OPEN_LOADING, simulation={"duration": 6.0, "sample_rate": 1000},
+                       outputs=["omega", "motor_voltage"]))
+    t, u = r["time"], r["motor_voltage"]
+    assert np.max(np.abs(u)) <= 400.0 + 1e-9
+    assert np.all(u[(t > 0.01) & (t < 2.0)] == pytest.approx(400.0))
+    # With a wound-up integrator (2 s of ~3.6 Hz error at k/T_i = 200 V/(Hz s)) the voltage would
+    # stay at the limit for about two more seconds; with anti-windup it leaves it at once.
+    leaves = t[(t > 2.0) & (u < 399.0)][0]
+    assert leaves < 2.05
+    assert np.mean(r["omega"][t > 5.5]) / (2 * np.pi) == pytest.approx(4.0, rel=0.005)
+
+
+def test_position_loop_of_the_library_holds_the_load():
+    r = simulate(bench(loading={"loop": "position"}, operation={"mode": "bench", "start": "steady"},
+                       simulation={"duration": 1.0, "sample_rate": 1000}, outputs=["load", "piston_position"]))
+    assert r["load"] == pytest.approx(-30000.0, rel=1e-3)
+    assert r["piston_position"] == pytest.approx(-30000 * 1.643e-5, rel=2e-3)
+
+
+def test_case_a_in_bench_mode_has_its_envelope_peak_at_bpfo():
+    r = simulate(bench(defects=[{"location": "outer"}], operation={"mode": "bench", "start": "steady"},
+                       simulation={"duration": 3.0, "sample_rate": 10000}, outputs=["acc_x", "omega"]))
+    speed = np.mean(r["omega"]) / (2 * np.pi)
+    assert speed == pytest.approx(10.0, rel=1e-3)
+    freqs, spectrum = envelope_spectrum(r["acc_x"], r.sample_rate)
+    peak, ratio = spectral_peak(freqs, spectrum, 0.9 * PAPER.bpfo, 1.1 * PAPER.bpfo)
+    assert peak == pytest.approx(PAPER.bpfo, rel=0.01) and ratio > 20
+
+
+def test_run_up_impacts_follow_the_integrated_speed():
+    r = simulate(bench(defects=[{"location": "outer", "shape": "hr1"}],
+                       operation={"mode": "bench", "start": "steady", "speed_profile": [[0, 2], [3, 12]]},
+                       simulation={"duration": 3.0, "sample_rate": 20000},
+                       outputs=["omega"] + [f"ball_release_{j}" for j in range(1, 10)]))
+    t = r["time"]
+    starts = np.sort([s for j in range(1, 10) for s, _ in pulse_intervals(r[f"ball_release_{j}"], t)])
+    # Impacts expected: the integral of BPFO(t) = n_b f_cage(t) over the record, from the speed
+    # the bearing actually saw.
+    bpfo = 9 * CAGE_RATIO * r["omega"] / (2 * np.pi)
+    expected = np.trapezoid(bpfo, t)
+    assert abs(len(starts) - expected) <= 1
+    assert r["omega"][-1] / (2 * np.pi) > 10  # it did run up (the drive lags the ramp a little)
