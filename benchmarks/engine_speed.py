@@ -96,6 +96,19 @@ def measure(duration: float, repeats: int) -> dict:
     }
 
 
+def coupling_cost(duration: float, repeats: int) -> dict:
+    """Bench mode (drive + loading + bearing, steady start) against prescribed, same operating point."""
+    timings = {}
+    for mode in ("prescribed", "bench"):
+        scenario = {**SCENARIO, "operation": {**SCENARIO["operation"], "mode": mode, "start": "steady"},
+                    "simulation": {**SCENARIO["simulation"], "duration": duration},
+                    "outputs": ["omega", "load", "acc_x", "acc_y", "acc_sensor"]}
+        simulate({**scenario, "simulation": {**scenario["simulation"], "duration": 0.01}})
+        timings[mode] = min(simulate(scenario).wall_time for _ in range(repeats))
+    timings["ratio"] = timings["bench"] / timings["prescribed"]
+    return timings
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--duration", type=float, default=1.0, help="simulated seconds (default 1)")
@@ -112,6 +125,9 @@ def main():
     print(f"| SciPy solve_ivp RK45 baseline | {m['baseline_s_per_s']:.2f} | {m['baseline_nfev']} | 1x |")
     print(f"RMS of acc_x: engine {m['rms_engine']:.4g}, baseline {m['rms_baseline']:.4g} m/s^2; "
           f"RMS difference {100 * m['rms_difference']:.2f} % of the baseline's RMS")
+    c = coupling_cost(args.duration, args.repeats)
+    print(f"coupling: bench mode {c['bench'] / args.duration:.3f} s/s, prescribed "
+          f"{c['prescribed'] / args.duration:.3f} s/s: bench costs {100 * (c['ratio'] - 1):+.0f} %")
 
 
 if __name__ == "__main__":

@@ -192,6 +192,97 @@ def convergence(rows):
                      f"{100 * (values[0] / values[1] - 1):+.3f} %, {100 * (values[1] / values[2] - 1):+.3f} %"))
 
 
+def settling_time(t, x, target, band):
+    """First time after which x stays within +-band (relative) of target."""
+    outside = np.flatnonzero(np.abs(x - target) > band * abs(target))
+    return t[outside[-1] + 1] if outside.size else t[0]
+
+
+def start_up_rows(rows, preset, speed_hz, load_n, duration):
+    """Settling times, overshoot and steady values of a start-up from rest; returns the result."""
+    r = simulate({"operation": {"mode": "bench", "speed_hz": speed_hz, "load_n": load_n},
+                  "drive": {"preset": preset}, "loading": {"preset": preset},
+                  "simulation": {"duration": duration, "sample_rate": 1000},
+                  "outputs": ["omega", "load", "motor_current", "motor_voltage", "motor_speed",
+                              "piston_position", "cylinder_pressure", "valve_current"]})
+    t = r["time"]
+    what = f"{preset} preset, {speed_hz:g} Hz, {load_n / 1e3:g} kN"
+    for label, x, target in [("speed", r["omega"] / (2 * np.pi), speed_hz), ("load", r["load"], load_n)]:
+        settle = "; ".join(f"±{100 * band:g} % at {settling_time(t, x, target, band):.2f} s" for band in (0.02, 0.005))
+        overshoot = max(100 * (x.max() / target - 1) if target > 0 else 100 * (x.min() / target - 1), 0)
+        final = np.mean(x[t > duration - 1])
+        rows.append((f"start-up from rest ({what}): {label} settles", "", "", settle,
+                     f"overshoot {overshoot:.2f} %"))
+        rows.append((f"start-up from rest ({what}): {label}, mean of the last second", f"{target:g}", "",
+                     f"{final:.6g}", f"{100 * (final / target - 1):+.3f} %"))
+    return r
+
+
+def bench_start_up(rows):
+    start_up_rows(rows, "servo", 29.95, -2000.0, 2.0)
+    r = start_up_rows(rows, "paper", 10.0, -30000.0, 8.0)
+    t = r["time"]
+
+    fig = Figure(figsize=(11, 8), layout="constrained")
+    axes = fig.subplots(3, 2, sharex=True).ravel()
+    panels = [("omega", 1 / (2 * np.pi), "shaft speed [Hz]", 10.0), ("load", 1e-3, "radial load [kN]", -30.0),
+              ("motor_current", 1, "motor current [A]", None), ("motor_voltage", 1, "motor voltage [V]", None),
+              ("piston_position", 1e3, "piston position [mm]", None), ("valve_current", 1e3, "valve current [mA]", None)]
+    for ax, (name, scale, label, command) in zip(axes, panels):
+        ax.plot(t, scale * r[name], lw=1.0)
+        if command is not None:
+            ax.axhline(command, color="tab:red", ls="--", lw=0.8, label="command")
+            ax.legend(loc="lower right", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for ax in axes[-2:]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle("Bench start-up from rest, paper preset: speed command 10 Hz, load command −30 kN at t = 0")
+    save(fig, "bench_startup.png")
+
+
+def bench_open_loop(rows):
+    from scipy.linalg import expm
+
+    scenario = {"operation": {"mode": "bench"},
+                "drive": {"control": "open_loop", "open_loop_voltage": 100.0, "friction_coefficient": 0.0},
+                "loading": {"control": "open_loop"}, "simulation": {"duration": 3.0, "sample_rate": 1000},
+                "outputs": ["omega", "motor_current"]}
+    r = simulate(scenario)
+    d = load_scenario(scenario).drive
+    ks = d.torsional_stiffness(0.00794, 0.03932)
+    cs = d.shaft_damping_ratio * ks
+    a = np.array([[-d.resistance / d.inductance, -d.back_emf_constant / d.inductance, 0, 0],
+                  [d.torque_constant / d.motor_inertia, -(d.motor_damping + cs) / d.motor_inertia,
+                   -ks / d.motor_inertia, cs / d.motor_inertia],
+                  [0, 1, 0, -1],
+                  [0, cs / d.load_inertia, ks / d.load_inertia, -cs / d.load_inertia]])
+    b = np.array([100.0 / d.inductance, 0, 0, 0])
+    exact = np.array([np.linalg.inv(a) @ (expm(a * t) - np.eye(4)) @ b for t in r["time"]])
+    for name, col in (("omega", 3), ("motor_current", 0)):
+        err = np.max(np.abs(r[name] - exact[:, col])) / np.max(np.abs(exact[:, col]))
+        rows.append((f"open-loop motor step 100 V: {name} against the linear solution (max error)", "",
+                     "", f"{100 * err:.1e} %", "< 1 %"))
+    for spring in (0.0, 60864.0):
+        sc = {"operation": {"mode": "bench"}, "drive": {"control": "open_loop"},
+              "loading": {"control": "open_loop", "open_loop_voltage": 0.002, "piston_damping": 0.5,
+                          "load_spring_stiffness": spring},
+              "simulation": {"duration": 2.0, "sample_rate": 2000}, "outputs": ["cylinder_pressure"]}
+        r = simulate(sc)
+        ld = load_scenario(sc).loading
+        k_h = 4 * ld.bulk_modulus * ld.piston_area**2 / ld.volume
+        theory = math.sqrt((k_h + spring) / ld.piston_mass) / (2 * math.pi)
+        late = r["time"] > 0.1
+        p = r["cylinder_pressure"][late]
+        p = p - np.polyval(np.polyfit(r["time"][late], p, 2), r["time"][late])
+        spec = np.abs(np.fft.rfft(p * np.hanning(p.size), 32 * p.size))
+        freqs = np.fft.rfftfreq(32 * p.size, 1 / r.sample_rate)
+        f_sim = freqs[np.argmax(spec[1:]) + 1]
+        what = "free piston, sqrt(4 β A²/(V M))" if spring == 0 else "with the load spring, sqrt((k_h + k_L)/M)"
+        rows.append((f"hydraulic open loop, {what}", f"{theory:.3f} Hz", "", f"{f_sim:.3f} Hz",
+                     f"{100 * (f_sim / theory - 1):+.2f} %"))
+
+
 def main():
     rows = []
     for name, value, theory in [("BPFO", PAPER.bpfo, "35.913"), ("BPFI", PAPER.bpfi, "54.087"),
@@ -203,6 +294,8 @@ def main():
     case_b(rows)
     case_c(rows)
     convergence(rows)
+    bench_open_loop(rows)
+    bench_start_up(rows)
     table = ["| check | theory | paper | simulated | deviation |", "|---|---|---|---|---|"]
     table += ["| " + " | ".join(row) + " |" for row in rows]
     text = (DOCS / "validation.md").read_text()

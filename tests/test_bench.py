@@ -143,3 +143,20 @@ def test_run_up_impacts_follow_the_integrated_speed():
     expected = np.trapezoid(bpfo, t)
     assert abs(len(starts) - expected) <= 1
     assert r["omega"][-1] / (2 * np.pi) > 10  # it did run up (the drive lags the ramp a little)
+
+
+def test_servo_preset_settles_fast_and_the_cwru_like_example_runs():
+    from tests.helpers import EXAMPLES
+
+    r = simulate(bench(drive={"preset": "servo"}, loading={"preset": "servo"},
+                       operation={"mode": "bench", "speed_hz": 29.95, "load_n": -2000},
+                       simulation={"duration": 1.0, "sample_rate": 1000}, outputs=["omega", "load"]))
+    t = r["time"]
+    assert np.all(np.abs(r["omega"][t > 0.4] / (2 * np.pi) - 29.95) < 0.005 * 29.95)
+    assert np.all(np.abs(r["load"][t > 0.1] + 2000) < 0.005 * 2000)
+    example = simulate(EXAMPLES / "cwru_like_outer.json")
+    assert example.sample_rate == 12000 and example["acc_x"].size == 24000
+    freqs, spectrum = envelope_spectrum(example["acc_x"], 12000)
+    bpfo = 3.5848 * 29.95
+    peak, _ = spectral_peak(freqs, spectrum, 0.95 * bpfo, 1.05 * bpfo)
+    assert peak == pytest.approx(bpfo, rel=0.01)

@@ -74,7 +74,7 @@ def test_catalog_designation_fills_geometry_and_explicit_fields_win():
         ({"drive": {"inductance": math.inf}}, "drive.inductance", "finite number"),
         ({"drive": {"controller": {"gain": -5}}}, "drive.controller.gain", "greater than 0"),
         ({"drive": {"controller": {"integral_time": 0}}}, "drive.controller.integral_time", "greater than 0"),
-        ({"drive": {"preset": "tesla"}}, "drive.preset", "Input should be 'paper'"),
+        ({"drive": {"preset": "tesla"}}, "drive.preset", "Input should be 'paper' or 'servo'"),
         ({"loading": {"piston_area": 0}}, "loading.piston_area", "greater than 0"),
         ({"loading": {"volume": -0.1}}, "loading.volume", "greater than 0"),
         ({"loading": {"bulk_modulus": 0}}, "loading.bulk_modulus", "greater than 0"),
@@ -128,11 +128,12 @@ def test_json_round_trip_and_content_hash():
     assert load_scenario({"operation": {"speed_hz": 10}}).content_hash() == load_scenario({}).content_hash()
 
 
-def test_every_example_is_a_valid_prescribed_scenario():
+def test_every_example_is_valid_and_the_paper_cases_are_prescribed():
     from tests.helpers import EXAMPLES
 
     paths = sorted(EXAMPLES.glob("*.json"))
-    assert len(paths) == 5
+    assert len(paths) == 7
     for path in paths:
         scenario = load_scenario(path)
-        assert scenario.operation.mode == "prescribed" and scenario.defects, path.name
+        assert scenario.defects, path.name
+        assert (scenario.operation.mode == "prescribed") == path.name.startswith("case_"), path.name

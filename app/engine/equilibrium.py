@@ -5,7 +5,7 @@ import math
 import numpy as np
 from scipy.optimize import root
 
-from app.engine.kernel import FRICTION_SPEED, N_STATE, N_STATE_BENCH, contact_forces
+from app.engine.kernel import N_STATE, N_STATE_BENCH, contact_forces, friction_sign
 from app.engine.model import (
     C_GAIN, C_LIMIT, C_TI, P_G, P_KB, P_KP, P_KR, P_KS, P_MP, P_MR, P_MS, Q_AP, Q_CM, Q_KC, Q_KE,
     Q_KENV, Q_KF, Q_KSHAFT, Q_KSV, Q_KT, Q_LOAD_PID, Q_MU, Q_PITCH_RADIUS, Q_POSITION_LOOP,
@@ -68,7 +68,7 @@ def rig_steady_state(model: BearingModel, omega: float, load: float, contact_for
     """
     q = model.rig
     s = np.zeros(N_STATE_BENCH - N_STATE)
-    torque = q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * math.tanh(omega / FRICTION_SPEED)
+    torque = q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * friction_sign(omega)
     current = (q[Q_CM] * omega + torque) / q[Q_KT]
     voltage = q[Q_R] * current + q[Q_KE] * omega
     s[0], s[1], s[2], s[3] = current, omega, torque / q[Q_KSHAFT], omega

@@ -60,7 +60,7 @@ S_FLOW, S_FLOW_RATE, S_PRESSURE, S_PISTON, S_PISTON_SPEED, S_LOAD_I, S_LOAD_D = 
 N_STATE_BENCH = 24
 # Rows of the bench channels in the record, after the N_RECORD bearing rows (BENCH_CHANNELS order).
 N_RECORD_BENCH = 11
-# Bearing friction torque is mu |f| D_p/2 tanh(omega / FRICTION_SPEED): smooth through standstill.
+# Bearing friction torque is mu |f| D_p/2 sign(omega), smoothed over FRICTION_SPEED (friction_sign).
 FRICTION_SPEED = 0.5  # rad/s
 # Rows of the internal-rate record, in the order of BEARING_CHANNELS; per-ball rows follow:
 # released deformation of balls 1..n_b, then contact force of balls 1..n_b.
@@ -173,6 +173,12 @@ def pid(error, integral, filtered, q, c):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def friction_sign(omega):
+    """sign(omega), smoothed over FRICTION_SPEED so the torque is continuous through standstill."""
+    return math.tanh(omega / FRICTION_SPEED)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def load_spring_force(y, q):
     """Force in the load path, N: the radial load F_y on the shaft in bench mode."""
     return q[Q_KENV] * y[S_PISTON] + q[Q_CENV] * y[S_PISTON_SPEED]
@@ -189,7 +195,7 @@ def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dy
                               q, Q_SPEED_PID)
     current, motor, shaft = y[S_CURRENT], y[S_MOTOR_SPEED], y[S_SHAFT_SPEED]
     torque = q[Q_KSHAFT] * y[S_TWIST] + q[Q_CSHAFT] * (motor - shaft)
-    friction = q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * math.tanh(shaft / FRICTION_SPEED)
+    friction = q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * friction_sign(shaft)
     dydt[S_CURRENT] = (voltage - q[Q_R] * current - q[Q_KE] * motor) / q[Q_L]
     dydt[S_MOTOR_SPEED] = (q[Q_KT] * current - q[Q_CM] * motor - torque) / q[Q_JM]
     dydt[S_TWIST] = motor - shaft
@@ -297,10 +303,12 @@ def update_slip(theta_s, load, p, base, eps_table, in_zone, passes, eps, offsets
 
 @njit(cache=True, error_model="numpy")
 def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record):
+                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows):
     """Advance ``y`` in place by ``n_steps`` RK4 steps of ``h`` s from t = step0 h.
 
-    Column i of ``record`` receives the channels at t = (step0 + i) h, before step i.
+    Column i of ``record`` receives the channels at t = (step0 + i) h, before step i: the
+    N_RECORD bearing rows, then ``rig_rows`` (0 or N_RECORD_BENCH) drive and loading rows, then
+    the per-ball rows if the record has room for them.  Rows nobody asked for are not written.
 
     Returns
     -------
@@ -318,7 +326,8 @@ def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v
     force = np.empty(nb)
     aux = np.zeros(5)
     bench = p[P_BENCH] > 0.0
-    ball_row = N_RECORD + (N_RECORD_BENCH if bench else 0)
+    record_rig = rig_rows > 0
+    ball_row = N_RECORD + rig_rows
     record_balls = record.shape[0] > ball_row
     limit = p[P_MAX_DISPLACEMENT]
     half = 0.5 * h
@@ -339,7 +348,7 @@ def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v
             record[7 + c, i] = y[c]
         record[12, i] = fx
         record[13, i] = fy
-        if bench:
+        if record_rig:
             record[N_RECORD, i] = y[S_CURRENT]
             record[N_RECORD + 1, i] = aux[0]
             record[N_RECORD + 2, i] = y[S_MOTOR_SPEED]

@@ -123,10 +123,10 @@ def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
                     n_out=end - first)
 
 
-def _record_rows(outputs: list[str], n_balls: int, bench: bool) -> tuple[list[str], np.ndarray]:
+def _record_rows(outputs: list[str], n_balls: int, rig_rows: int) -> tuple[list[str], np.ndarray]:
     """Requested channel names (``time`` excluded) and their rows in the kernel's record."""
     base = {c.name: i for i, c in enumerate(BEARING_CHANNELS + BENCH_CHANNELS)}
-    ball_row = N_RECORD + (N_RECORD_BENCH if bench else 0)
+    ball_row = N_RECORD + rig_rows
     names, rows = [], []
     for name in dict.fromkeys(outputs):
         if name == "time":
@@ -196,7 +196,9 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     model = build_model(scenario)
     bench = scenario.operation.mode == "bench"
     plan = plan_steps(scenario, model)
-    names, rows = _record_rows(scenario.outputs, model.n_balls, bench)
+    bench_names = {c.name for c in BENCH_CHANNELS}
+    rig_rows = N_RECORD_BENCH if any(name in bench_names for name in scenario.outputs) else 0
+    names, rows = _record_rows(scenario.outputs, model.n_balls, rig_rows)
     taps = antialias_taps(plan.factor)
     filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
     decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered)
@@ -223,7 +225,7 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     if bench:
         y = np.concatenate([y, _rig_start(scenario, model, y, omega0, load0, offsets, cos_off, sin_off)])
 
-    ball_row = N_RECORD + (N_RECORD_BENCH if bench else 0)
+    ball_row = N_RECORD + rig_rows
     wants_balls = rows.size > 0 and rows.max() >= ball_row
     record = np.empty((ball_row + (2 * n_b if wants_balls else 0), CHUNK_STEPS))
     step = 0
@@ -232,7 +234,7 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
         status, done = integrate_chunk(
             y, step, n, plan.h, p, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
             model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
-            in_zone, passes, eps, offsets, cos_off, sin_off, record,
+            in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows,
         )
         if status != STATUS_OK:
             t_fail = (step + done) * plan.h

@@ -45,6 +45,16 @@ _DRIVE_PRESETS: dict[str, dict[str, Any]] = {
         "controller": {"gain": 100.0, "integral_time": 0.5, "derivative_time": 0.0,
                        "derivative_filter": 10.0, "output_limit": 1000.0},
     },
+    # A stiff, fast research rig: a 1.5 kW-class DC servo motor (K_t = K_e = 1) with a tuned PI;
+    # 0-30 Hz in 0.34 s to +-0.5 % with 2.5 % overshoot (docs/validation.md).
+    "servo": {
+        "motor_inertia": 0.005, "motor_damping": 0.002, "torque_constant": 1.0,
+        "back_emf_constant": 1.0, "resistance": 1.5, "inductance": 0.02,
+        "shaft_shear_modulus": 79e9, "shaft_length": 1.0, "shaft_damping_ratio": 0.034907,
+        "load_inertia": 0.002, "load_torque": 0.0, "friction_coefficient": 0.0015,
+        "controller": {"gain": 10.0, "integral_time": 0.05, "derivative_time": 0.0,
+                       "derivative_filter": 10.0, "output_limit": 400.0},
+    },
 }
 
 _LOADING_PRESETS: dict[str, dict[str, Any]] = {
@@ -59,6 +69,17 @@ _LOADING_PRESETS: dict[str, dict[str, Any]] = {
         "controller": {"gain": 0.08 * PAPER_POSITION_PER_NEWTON, "integral_time": 800.0,
                        "derivative_time": 0.0, "derivative_filter": 10.0,
                        "output_limit": 1.25e-3 / 0.056},
+    },
+    # The library's hydraulics behind a stiff load path (1 MN/m) and a tuned force loop:
+    # 2 kN in 0.07 s, 30 kN in 0.64 s (flow-limited) to +-0.5 %, no overshoot to speak of.
+    "servo": {
+        "amplifier_gain": 1.0, "valve_gain": 0.056, "valve_natural_frequency": 500.0,
+        "valve_damping": 0.7, "piston_area": 15.26e-4, "volume": 0.1072, "bulk_modulus": 7e8,
+        "piston_mass": 2.5, "piston_damping": 156.06, "leakage": 0.0,
+        "load_spring_stiffness": 1e6, "load_spring_damping": 0.0,
+        "loop": "force", "position_per_newton": 1e-6,
+        "controller": {"gain": 4e-5, "integral_time": 5.0, "derivative_time": 0.0,
+                       "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
     },
 }
 
@@ -79,7 +100,9 @@ def _apply_preset(presets: dict[str, dict[str, Any]], data: Any) -> Any:
 class Drive(_Model):
     """DC motor, torsional shaft and speed controller (eq. 43-47)."""
 
-    preset: Literal["paper"] = Field("paper", description="parameter set filling the fields not given")
+    preset: Literal["paper", "servo"] = Field(
+        "paper", description="parameter set filling the fields not given: paper (the library's "
+        "values) or servo (a fast research rig)")
     control: Literal["pid", "open_loop"] = Field(
         "pid", description="pid: speed controller; open_loop: constant open_loop_voltage")
     open_loop_voltage: float = Field(0.0, ge=-1e4, le=1e4, description="motor voltage in open loop, V")
@@ -120,7 +143,9 @@ class Loading(_Model):
     radial load F_y of eq. 1.
     """
 
-    preset: Literal["paper"] = Field("paper", description="parameter set filling the fields not given")
+    preset: Literal["paper", "servo"] = Field(
+        "paper", description="parameter set filling the fields not given: paper (the library's "
+        "values) or servo (stiff load path, tuned force loop)")
     control: Literal["pid", "open_loop"] = Field(
         "pid", description="pid: load controller; open_loop: constant open_loop_voltage")
     open_loop_voltage: float = Field(0.0, ge=-1e3, le=1e3, description="controller output in open loop, V")
