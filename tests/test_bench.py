@@ -160,3 +160,18 @@ def test_servo_preset_settles_fast_and_the_cwru_like_example_runs():
     bpfo = 3.5848 * 29.95
     peak, _ = spectral_peak(freqs, spectrum, 0.95 * bpfo, 1.05 * bpfo)
     assert peak == pytest.approx(bpfo, rel=0.01)
+
+
+def test_a_derivative_term_with_its_filter_keeps_the_loop_stable():
+    r = simulate(bench(drive={"controller": {"derivative_time": 0.02, "derivative_filter": 10}},
+                       operation={"mode": "bench", "speed_profile": [[0, 10], [1, 10], [1.01, 8]]},
+                       loading=OPEN_LOADING, simulation={"duration": 5.0, "sample_rate": 1000},
+                       outputs=["omega", "motor_voltage"]))
+    t = r["time"]
+    assert np.mean(r["omega"][t > 4.5]) / (2 * np.pi) == pytest.approx(8.0, rel=0.005)
+    # The D part reacts to the command step: the voltage drops faster than with PI alone.
+    pi = simulate(bench(operation={"mode": "bench", "speed_profile": [[0, 10], [1, 10], [1.01, 8]]},
+                        loading=OPEN_LOADING, simulation={"duration": 1.2, "sample_rate": 1000},
+                        outputs=["motor_voltage"]))
+    window = (t > 1.0) & (t < 1.05)
+    assert np.min(r["motor_voltage"][window]) < np.min(pi["motor_voltage"][(pi["time"] > 1.0) & (pi["time"] < 1.05)])
