@@ -175,3 +175,17 @@ def test_a_derivative_term_with_its_filter_keeps_the_loop_stable():
                         outputs=["motor_voltage"]))
     window = (t > 1.0) & (t < 1.05)
     assert np.min(r["motor_voltage"][window]) < np.min(pi["motor_voltage"][(pi["time"] > 1.0) & (pi["time"] < 1.05)])
+
+
+def test_position_loop_from_rest_reaches_the_load_with_the_librarys_gains():
+    r = simulate(bench(loading={"loop": "position"}, simulation={"duration": 6.0, "sample_rate": 1000},
+                       outputs=["load"]))
+    assert load_scenario(bench(loading={"loop": "position"})).loading.controller.gain == 0.08  # V/m
+    assert np.mean(r["load"][r["time"] > 5.0]) == pytest.approx(-30000.0, rel=0.005)
+
+
+def test_a_load_torque_brakes_and_never_drives_the_shaft():
+    r = simulate(bench(drive={"load_torque": 0.5, "control": "open_loop", "open_loop_voltage": 0.0},
+                       loading=OPEN_LOADING, simulation={"duration": 0.5, "sample_rate": 1000},
+                       outputs=["omega"]))
+    assert np.max(np.abs(r["omega"])) < 1e-6

@@ -130,6 +130,18 @@ def test_result_provenance_time_base_and_record_window():
     assert r.info()["units"]["fy"] == "N"
 
 
+@pytest.mark.parametrize("mode", ["prescribed", "bench"])
+def test_a_later_record_start_gives_the_same_samples_as_the_full_record(mode):
+    base = prescribed([{"location": "outer"}], operation={"mode": mode},
+                      simulation={"duration": 0.6, "sample_rate": 2000}, outputs=["omega", "load", "acc_x"])
+    full = simulate(base)
+    late = simulate({**base, "simulation": {**base["simulation"], "record_from": 0.5}})
+    keep = full["time"] >= 0.5 - 1e-12
+    assert np.array_equal(late["time"], full["time"][keep])
+    for name in ("omega", "load", "acc_x"):
+        assert late[name] == pytest.approx(full[name][keep], rel=1e-9, abs=1e-12), name
+
+
 def test_measurement_noise_has_the_requested_snr():
     base = prescribed([{"location": "outer"}], simulation={"duration": 0.5}, outputs=["acc_x", "acc_sensor"])
     clean = simulate(base)
@@ -159,9 +171,10 @@ def test_a_diverging_simulation_stops_with_when_and_why():
     # A resonator 100x stiffer with the step forced to 10 us is beyond RK4's stability limit.
     scenario = prescribed(bearing={"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}},
                           simulation={"duration": 0.5, "internal_step": 1e-5})
-    with pytest.raises(SimulationDiverged, match=r"diverged at t = 0\.\d+ s") as info:
+    # It blows up within the 60 ms lead-in that precedes t = 0 (negative times).
+    with pytest.raises(SimulationDiverged, match=r"diverged at t = -?0\.\d+ s") as info:
         simulate(scenario)
-    assert 0 < info.value.time < 0.01
+    assert -0.07 < info.value.time < 0.01
 
 
 def test_a_stiffer_resonator_gets_a_smaller_automatic_step():
@@ -193,15 +206,16 @@ def test_decimation_passes_the_band_and_rejects_what_would_alias():
 def test_decimation_is_aligned_and_independent_of_chunking():
     factor = 4
     taps = antialias_taps(factor)
-    x = np.random.default_rng(0).normal(size=(2, 5000))
+    x = np.random.default_rng(0).normal(size=(2, 6000))
     outs = []
-    for chunk in (5000, 333, 1):
-        dec = Decimator(taps, factor, first=40, n_out=1000, filtered=np.array([True, False]))
-        for start in range(0, 5000, chunk):
+    for chunk in (6000, 333, 1):
+        dec = Decimator(taps, factor, first=1040, n_out=1000, filtered=np.array([True, False]))
+        for start in range(0, 6000, chunk):
             dec.push(x[:, start:start + chunk], start)
         outs.append(dec.out.copy())
+    # The record starts after several chunks (record_from > 0): chunking must not shift it.
     assert np.allclose(outs[0], outs[1], rtol=0, atol=1e-12) and np.allclose(outs[0], outs[2], rtol=0, atol=1e-12)
-    assert np.array_equal(outs[0][1], x[1, 40:40 + 4 * 1000:4])  # point-sampled rows: exact samples
+    assert np.array_equal(outs[0][1], x[1, 1040:1040 + 4 * 1000:4])  # point-sampled rows: exact samples
     # A centred linear-phase filter: a smooth signal comes out where it went in.
     smooth = np.sin(2 * np.pi * np.arange(5000) / 400.0)[None, :]
     dec = Decimator(taps, factor, first=40, n_out=1000, filtered=np.array([True]))

@@ -111,7 +111,8 @@ def test_rig_presets_fill_the_library_values_and_fields_override_them():
     assert s.drive.controller.gain == 50 and s.drive.controller.integral_time == 0.5
     assert s.drive.torque_constant == 0.01 and s.drive.inductance == 0.5
     assert s.drive.torsional_stiffness(0.00794, 0.03932) == pytest.approx(7.52e3, rel=1e-3)
-    assert s.loading.loop == "position" and s.loading.position_per_newton == 1.643e-5
+    assert s.loading.loop == "position" and s.loading.controller.gain == 0.08  # the position gains
+    assert s.loading.commanded_position_per_newton() == pytest.approx(1.643e-5)
     assert s.loading.hydraulic_natural_frequency() == pytest.approx(156, rel=0.01)
     assert "motor_current" in s.outputs  # bench mode records the drive by default
     assert "motor_current" not in load_scenario({"operation": {"mode": "prescribed"}}).outputs

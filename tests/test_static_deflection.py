@@ -47,9 +47,10 @@ def test_healthy_bearing_rests_at_the_static_solution(load):
                           outputs=["xs", "ys", "xp", "yp", "yb"])
     r = simulate(scenario)
     expected = static_solution(load)
-    # The record starts in equilibrium ...
-    first = np.array([r[c][0] for c in ("xs", "ys", "xp", "yp", "yb")])
-    assert first[1:] == pytest.approx(expected[1:], rel=1e-3)
+    # The record starts in equilibrium (after the lead-in the balls roll, so the horizontal
+    # displacements, tens of nanometres, follow the varying compliance) ...
+    first = np.array([r[c][0] for c in ("ys", "yp", "yb")])
+    assert first == pytest.approx(expected[[1, 3, 4]], rel=1e-3)
     # ... and stays there: over 0.2 s (seven ball passes) the mean of every vertical displacement
     # and of the bearing's own deflection y_s - y_p is within 1 % of the static solution.
     for i, name in [(1, "ys"), (3, "yp"), (4, "yb")]:

@@ -95,7 +95,9 @@ class Decimator:
                 centers = first_window + self.half + self.factor * np.arange(n)
                 self.out[np.ix_(point, np.arange(self.next_out, k_end))] = buf[point][:, centers]
             self.next_out = k_end
-        keep_from = self.first + self.next_out * self.factor - self.half - b0
+        # Keep what the next output needs; before the record starts that may be beyond this
+        # buffer, and then nothing is kept (but never a buffer start past its data).
+        keep_from = min(self.first + self.next_out * self.factor - self.half - b0, buf.shape[1])
         if keep_from > 0:
             self._buffer = buf[:, keep_from:]
             self._buffer_start = b0 + keep_from

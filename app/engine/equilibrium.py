@@ -59,32 +59,44 @@ def static_equilibrium(model: BearingModel, load: float, offsets, cos_off, sin_o
     return y
 
 
+def steady_load(model: BearingModel, command: float) -> float:
+    """The load the loading system holds in steady state for a load command, N.
+
+    The force loop holds the command; the position loop holds the piston at command x
+    position_per_newton, which is the commanded load only if that factor is 1 / k_L.
+    """
+    q = model.rig
+    if q[Q_POSITION_LOOP]:
+        return q[Q_KENV] * q[Q_POSITION_PER_NEWTON] * command
+    return command
+
+
 def rig_steady_state(model: BearingModel, omega: float, load: float, contact_force: float) -> np.ndarray:
     """Drive and loading states (``y[11:24]``) holding ``omega`` (rad/s) and ``load`` (N) at rest.
 
-    Motor and bearing side turn together (no twist rate); the shaft carries the load and friction
-    torques; the piston has compressed the load spring to ``load``; each controller's integrator
-    holds the output that this needs, with zero error in the force loop.
+    ``load`` is the load the loop holds (:func:`steady_load`).  Motor and bearing side turn
+    together (no twist rate); the shaft carries the load and friction torques; the piston has
+    compressed the load spring to ``load``; each controller's integrator holds the output this
+    needs, at zero error.
     """
     q = model.rig
     s = np.zeros(N_STATE_BENCH - N_STATE)
-    torque = q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * friction_sign(omega)
+    torque = (q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS]) * friction_sign(omega)
     current = (q[Q_CM] * omega + torque) / q[Q_KT]
     voltage = q[Q_R] * current + q[Q_KE] * omega
     s[0], s[1], s[2], s[3] = current, omega, torque / q[Q_KSHAFT], omega
-    s[4] = _integral_for(voltage, 0.0, q, Q_SPEED_PID)
+    s[4] = _integral_for(voltage, q, Q_SPEED_PID)
     piston = load / q[Q_KENV]
     pressure = load / q[Q_AP]
     flow = q[Q_KC] * pressure
     s[6], s[8], s[9] = flow, pressure, piston
-    error = load * q[Q_POSITION_PER_NEWTON] - piston if q[Q_POSITION_LOOP] else 0.0
-    s[11] = _integral_for(flow / q[Q_KSV] / q[Q_KF], error, q, Q_LOAD_PID)
+    s[11] = _integral_for(flow / q[Q_KSV] / q[Q_KF], q, Q_LOAD_PID)
     return s
 
 
-def _integral_for(output: float, error: float, q: np.ndarray, c: int) -> float:
-    """Integrator state of the PID at ``q[c:]`` whose output is ``output`` at a constant ``error``."""
+def _integral_for(output: float, q: np.ndarray, c: int) -> float:
+    """Integrator state of the PID at ``q[c:]`` whose output is ``output`` at zero error."""
     if abs(output) > q[c + C_LIMIT]:
         raise RuntimeError(f"the steady state needs {output:.4g}, beyond the controller's output "
                            f"limit {q[c + C_LIMIT]:.4g}")
-    return q[c + C_TI] * (output / q[c + C_GAIN] - error)
+    return q[c + C_TI] * output / q[c + C_GAIN]

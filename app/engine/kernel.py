@@ -46,7 +46,7 @@ from app.engine.model import (
     P_CAGE_RATIO, P_CLEARANCE, P_G, P_KB, P_KP, P_KR, P_KS, P_MAX_DISPLACEMENT, P_MP, P_MR, P_MS,
     P_RP, P_RR, P_RS, P_SLIP_ANGLE, P_SLIP_FRACTION, P_SLIP_MODE, P_SPIN_RATIO,
     R_DEPTH, R_INNER, R_PHI1, R_PHI2, R_SHAPE, R_SPAN, R_START, SLIP_OFF, SLIP_RANDOM,
-    P_BENCH, Q_AP, Q_BC, Q_BETA, Q_CENV, Q_CM, Q_CSHAFT, Q_JL, Q_JM, Q_KC, Q_KE, Q_KENV, Q_KF,
+    FRICTION_SPEED, P_BENCH, Q_AP, Q_BC, Q_BETA, Q_CENV, Q_CM, Q_CSHAFT, Q_JL, Q_JM, Q_KC, Q_KE, Q_KENV, Q_KF,
     Q_KSHAFT, Q_KSV, Q_KT, Q_L, Q_LOAD_PID, Q_MT, Q_MU, Q_PITCH_RADIUS, Q_POSITION_LOOP,
     Q_POSITION_PER_NEWTON, Q_R, Q_SPEED_PID, Q_TL, Q_VT, Q_WSV, Q_ZSV,
     C_GAIN, C_LIMIT, C_ND, C_OPEN, C_OPEN_OUTPUT, C_TD, C_TI,
@@ -60,8 +60,6 @@ S_FLOW, S_FLOW_RATE, S_PRESSURE, S_PISTON, S_PISTON_SPEED, S_LOAD_I, S_LOAD_D = 
 N_STATE_BENCH = 24
 # Rows of the bench channels in the record, after the N_RECORD bearing rows (BENCH_CHANNELS order).
 N_RECORD_BENCH = 11
-# Bearing friction torque is mu |f| D_p/2 sign(omega), smoothed over FRICTION_SPEED (friction_sign).
-FRICTION_SPEED = 0.5  # rad/s
 # Rows of the internal-rate record, in the order of BEARING_CHANNELS; per-ball rows follow:
 # released deformation of balls 1..n_b, then contact force of balls 1..n_b.
 N_RECORD = 14
@@ -195,11 +193,12 @@ def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dy
                               q, Q_SPEED_PID)
     current, motor, shaft = y[S_CURRENT], y[S_MOTOR_SPEED], y[S_SHAFT_SPEED]
     torque = q[Q_KSHAFT] * y[S_TWIST] + q[Q_CSHAFT] * (motor - shaft)
-    friction = q[Q_MU] * contact_force * q[Q_PITCH_RADIUS] * friction_sign(shaft)
+    # Load torque (a brake) and bearing friction both oppose the rotation.
+    resisting = (q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS]) * friction_sign(shaft)
     dydt[S_CURRENT] = (voltage - q[Q_R] * current - q[Q_KE] * motor) / q[Q_L]
     dydt[S_MOTOR_SPEED] = (q[Q_KT] * current - q[Q_CM] * motor - torque) / q[Q_JM]
     dydt[S_TWIST] = motor - shaft
-    dydt[S_SHAFT_SPEED] = (torque - q[Q_TL] - friction) / q[Q_JL]
+    dydt[S_SHAFT_SPEED] = (torque - resisting) / q[Q_JL]
     dydt[S_SPEED_I] = d_si
     dydt[S_SPEED_D] = d_sd
 

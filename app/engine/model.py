@@ -39,6 +39,9 @@ N_RIG_PARAMS = 40
 
 SLIP_OFF, SLIP_FIXED, SLIP_RANDOM = 0, 1, 2
 
+# Bearing friction and load torque change sign through standstill as tanh(omega / FRICTION_SPEED).
+FRICTION_SPEED = 0.5  # rad/s
+
 # Columns of the race-defect table.
 R_INNER, R_START, R_SPAN, R_DEPTH, R_SHAPE, R_PHI1, R_PHI2 = range(7)
 # Columns of the ball-defect table.
@@ -176,7 +179,7 @@ def rig_params(scenario: Scenario) -> np.ndarray:
                                                  ld.piston_mass, ld.piston_damping, ld.leakage)
     q[Q_KENV], q[Q_CENV] = ld.load_spring_stiffness, ld.load_spring_damping
     q[Q_POSITION_LOOP] = 1.0 if ld.loop == "position" else 0.0
-    q[Q_POSITION_PER_NEWTON] = ld.position_per_newton
+    q[Q_POSITION_PER_NEWTON] = ld.commanded_position_per_newton()
     # The load controller's output limit is a voltage; the speed controller's, the motor voltage.
     _controller(q, Q_SPEED_PID, d.controller, d.control == "open_loop", d.open_loop_voltage)
     _controller(q, Q_LOAD_PID, ld.controller, ld.control == "open_loop", ld.open_loop_voltage)
@@ -238,8 +241,15 @@ def highest_mode(model: BearingModel) -> float:
     if p[P_BENCH]:
         k_h = 4 * q[Q_BETA] * q[Q_AP] ** 2 / q[Q_VT]
         squares += (q[Q_KSHAFT] * (1 / q[Q_JM] + 1 / q[Q_JL]) + q[Q_WSV] ** 2
-                    + (k_h + q[Q_KENV]) / q[Q_MT])
+                    + (k_h + q[Q_KENV]) / q[Q_MT]
+                    + q[Q_KT] * q[Q_KE] / (q[Q_L] * q[Q_JM]))  # electro-mechanical mode
     return math.sqrt(squares)
+
+
+def lead_in_time(model: BearingModel) -> float:
+    """Ten decay times 2 m / R of the slowest-decaying body of eq. 1, s (60 ms with the defaults)."""
+    p = model.params
+    return 10 * max(2 * p[P_MS] / p[P_RS], 2 * p[P_MP] / p[P_RP], 2 * p[P_MR] / p[P_RR])
 
 
 def fastest_decay(model: BearingModel) -> float:
@@ -252,8 +262,16 @@ def fastest_decay(model: BearingModel) -> float:
     p, q = model.params, model.rig
     if not p[P_BENCH]:
         return 0.0
-    rates = [q[Q_CSHAFT] * (1 / q[Q_JM] + 1 / q[Q_JL]), q[Q_R] / q[Q_L], q[Q_BC] / q[Q_MT],
-             2 * q[Q_ZSV] * q[Q_WSV]]
+    load = float(np.max(np.abs(model.load_v)))
+    rates = [
+        q[Q_CSHAFT] * (1 / q[Q_JM] + 1 / q[Q_JL]),  # damped torsional shaft
+        q[Q_R] / q[Q_L],  # armature
+        (q[Q_BC] + q[Q_CENV]) / q[Q_MT],  # piston on its damping and the load path's
+        4 * q[Q_BETA] * q[Q_KC] / q[Q_VT],  # leakage
+        2 * q[Q_ZSV] * q[Q_WSV],  # valve
+        # friction torque near standstill: d(mu |f| r tanh(w / w0)) / dw / J_L, |f| <= the load
+        q[Q_MU] * load * q[Q_PITCH_RADIUS] / (FRICTION_SPEED * q[Q_JL]),
+    ]
     for c in (Q_SPEED_PID, Q_LOAD_PID):
         if q[c + C_TD] > 0:
             rates.append(q[c + C_ND] / q[c + C_TD])

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from app.engine.decimation import Decimator, antialias_taps
-from app.engine.equilibrium import rig_steady_state, static_equilibrium
+from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.kernel import (
     N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, integrate_chunk,
@@ -21,7 +21,7 @@ from app.engine.kernel import (
 from app.engine.measurement import add_noise
 from app.engine.model import (
     MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, fastest_decay, highest_mode,
-    narrowest_crossing,
+    lead_in_time, narrowest_crossing,
 )
 from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
@@ -162,7 +162,7 @@ def _rig_start(scenario: Scenario, model: BearingModel, y, omega0, load0, offset
     if scenario.loading.load_spring_stiffness == 0:
         raise UnsupportedScenario("operation.start 'steady' needs loading.load_spring_stiffness > 0")
     n_b = model.n_balls
-    fx, fy = contact_forces(y[0] - y[2], y[1] - y[3], 0.0, model.params, model.race_defects,
+    fx, fy = contact_forces(y[0] - y[2], y[1] - y[3], y[10], model.params, model.race_defects,
                             model.ball_defects, offsets, cos_off, sin_off, np.empty(n_b), np.empty(n_b))
     try:
         return rig_steady_state(model, omega0, load0, math.hypot(fx, fy))
@@ -203,10 +203,14 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
     decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered)
     total_steps = decimator.last_needed_index + 1
+    steady = not bench or scenario.operation.start == "steady"
+    # A rolling bearing started from the frozen static equilibrium rings for a few ms (the balls
+    # start moving at full speed): when the record starts rolling, that happens before t = 0.
+    first_step = -round(lead_in_time(model) / plan.h) if steady else 0
 
     seeds = np.random.SeedSequence(scenario.simulation.seed).spawn(2)
     slip_rng, noise_rng = (np.random.default_rng(s) for s in seeds)
-    eps_table = _slip_table(model, scenario, total_steps * plan.h, slip_rng)
+    eps_table = _slip_table(model, scenario, (total_steps - first_step) * plan.h, slip_rng)
 
     n_b = model.n_balls
     offsets = model.ball_base_angles.copy()
@@ -215,20 +219,23 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     passes = np.zeros(n_b, dtype=np.int64)
     eps = np.zeros(n_b)
     p = model.params
-    steady = not bench or scenario.operation.start == "steady"
     omega0 = profile_value(0.0, model.speed_t, model.speed_v) if steady else 0.0
     load0 = profile_value(0.0, model.load_t, model.load_v) if steady else 0.0
-    # Slip offsets at t = 0 first, then the equilibrium they imply.
-    update_slip(0.0, load0, p, model.ball_base_angles, eps_table,
+    if bench:
+        load0 = steady_load(model, load0)
+    # The shaft angle at the start of the lead-in, so that it is 0 at t = 0.  Slip offsets first,
+    # then the equilibrium they imply.
+    theta0 = omega0 * first_step * plan.h
+    update_slip(theta0, load0, p, model.ball_base_angles, eps_table,
                 in_zone, passes, eps, offsets, cos_off, sin_off)
-    y = static_equilibrium(model, load0, offsets, cos_off, sin_off)
+    y = static_equilibrium(model, load0, offsets, cos_off, sin_off, theta_s=theta0)
     if bench:
         y = np.concatenate([y, _rig_start(scenario, model, y, omega0, load0, offsets, cos_off, sin_off)])
 
     ball_row = N_RECORD + rig_rows
     wants_balls = rows.size > 0 and rows.max() >= ball_row
     record = np.empty((ball_row + (2 * n_b if wants_balls else 0), CHUNK_STEPS))
-    step = 0
+    step = first_step
     while step < total_steps:
         n = min(CHUNK_STEPS, total_steps - step)
         status, done = integrate_chunk(
@@ -243,7 +250,7 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
             raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
         decimator.push(record[rows, :n], step)
         step += n
-        if progress is not None and progress(step / total_steps) is False:
+        if progress is not None and progress((step - first_step) / (total_steps - first_step)) is False:
             raise SimulationCancelled(f"cancelled at t = {step * plan.h:.6f} s")
 
     sample_rate = scenario.simulation.sample_rate
@@ -261,7 +268,7 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
         scenario_hash=scenario.content_hash(),
         scenario=scenario.model_dump(mode="json"),
         wall_time=wallclock.perf_counter() - started,
-        internal_steps=int(total_steps),
+        internal_steps=int(total_steps - first_step),
         internal_step=plan.h,
         metadata={"decimation_factor": plan.factor, "antialias_taps": int(taps.size)},
     )

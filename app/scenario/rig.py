@@ -63,12 +63,14 @@ _LOADING_PRESETS: dict[str, dict[str, Any]] = {
         "valve_damping": 0.7, "piston_area": 15.26e-4, "volume": 0.1072, "bulk_modulus": 7e8,
         "piston_mass": 2.5, "piston_damping": 156.06, "leakage": 0.0,
         "load_spring_stiffness": 1 / PAPER_POSITION_PER_NEWTON, "load_spring_damping": 0.0,
-        "loop": "force", "position_per_newton": PAPER_POSITION_PER_NEWTON,
-        # The library's position-loop gains (0.08 V/m) expressed per newton for the force loop;
-        # output limit = the valve's maximum flow 1.25e-3 m^3/s at 0.056 m^3/(s A) and 1 A/V.
+        "loop": "force",
+        # The library's position-loop gains (0.08 V/m), and the same per newton for the force
+        # loop; output limit = the valve's maximum flow 1.25e-3 m^3/s at 0.056 m^3/(s A), 1 A/V.
         "controller": {"gain": 0.08 * PAPER_POSITION_PER_NEWTON, "integral_time": 800.0,
                        "derivative_time": 0.0, "derivative_filter": 10.0,
                        "output_limit": 1.25e-3 / 0.056},
+        "position_controller": {"gain": 0.08, "integral_time": 800.0, "derivative_time": 0.0,
+                                "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
     },
     # The library's hydraulics behind a stiff load path (1 MN/m) and a tuned force loop:
     # 2 kN in 0.07 s, 30 kN in 0.64 s (flow-limited) to +-0.5 %, no overshoot to speak of.
@@ -77,23 +79,34 @@ _LOADING_PRESETS: dict[str, dict[str, Any]] = {
         "valve_damping": 0.7, "piston_area": 15.26e-4, "volume": 0.1072, "bulk_modulus": 7e8,
         "piston_mass": 2.5, "piston_damping": 156.06, "leakage": 0.0,
         "load_spring_stiffness": 1e6, "load_spring_damping": 0.0,
-        "loop": "force", "position_per_newton": 1e-6,
+        "loop": "force",
         "controller": {"gain": 4e-5, "integral_time": 5.0, "derivative_time": 0.0,
                        "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
+        "position_controller": {"gain": 40.0, "integral_time": 5.0, "derivative_time": 0.0,
+                                "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
     },
 }
 
 
 def _apply_preset(presets: dict[str, dict[str, Any]], data: Any) -> Any:
+    """The preset's values under the given ones; controller fields merge one level deep.
+
+    A loading preset has gains for each loop (per newton for the force loop, per metre for the
+    position loop): the ones of the loop chosen fill the controller.
+    """
     if not isinstance(data, dict):
         return data
     name = data.get("preset", "paper")
     if not isinstance(name, str) or name not in presets:
         return data  # the Literal field reports it
-    merged = {**presets[name], **data, "preset": name}
+    preset = {k: v for k, v in presets[name].items() if k != "position_controller"}
+    merged = {**preset, **data, "preset": name}
+    base = presets[name]["controller"]
+    if merged.get("loop") == "position":
+        base = presets[name]["position_controller"]
     controller = data.get("controller", {})
     if isinstance(controller, dict):
-        merged["controller"] = {**presets[name]["controller"], **controller}
+        merged["controller"] = {**base, **controller}
     return merged
 
 
@@ -118,7 +131,7 @@ class Drive(_Model):
     shaft_length: float = Field(gt=0, description="shaft length l, m")
     shaft_damping_ratio: float = Field(ge=0, description="c_S / k_S, s")
     load_inertia: float = Field(gt=0, description="bearing-side inertia J_L (shaft, inner ring, hub), kg m^2")
-    load_torque: float = Field(ge=-1e4, le=1e4, description="constant load torque T_L, N m")
+    load_torque: float = Field(ge=0, le=1e4, description="load torque T_L (a brake, opposing the rotation), N m")
     friction_coefficient: float = Field(
         ge=0, le=0.1, description="bearing friction mu: torque mu |f| D_p / 2 from the contact force |f|")
     controller: Controller = Field(description="speed controller, on the error in Hz; output in V")
@@ -152,7 +165,9 @@ class Loading(_Model):
     loop: Literal["force", "position"] = Field(
         description="force: closed on the measured load (load cell); position: on the piston "
         "position, commanded as load x position_per_newton (the library)")
-    position_per_newton: float = Field(gt=0, description="force-to-position factor of the position loop, m/N")
+    position_per_newton: float | None = Field(
+        None, gt=0, description="force-to-position factor of the position loop, m/N (null = "
+        "1 / load_spring_stiffness, which makes the commanded position give the commanded load)")
     amplifier_gain: float = Field(gt=0, description="servo amplifier K_f, A/V")
     valve_gain: float = Field(gt=0, description="servo valve flow gain K_sv, m^3/(s A)")
     valve_natural_frequency: float = Field(gt=0, description="omega_sv, rad/s")
@@ -171,6 +186,18 @@ class Loading(_Model):
     @classmethod
     def _fill_from_preset(cls, data: Any) -> Any:
         return _apply_preset(_LOADING_PRESETS, data)
+
+    @model_validator(mode="after")
+    def _check_position_loop(self) -> Loading:
+        if self.loop == "position" and self.position_per_newton is None and self.load_spring_stiffness == 0:
+            raise ValueError("the position loop needs load_spring_stiffness > 0 or position_per_newton")
+        return self
+
+    def commanded_position_per_newton(self) -> float:
+        """m/N from load command to piston position set-point in the position loop."""
+        if self.position_per_newton is not None:
+            return self.position_per_newton
+        return 1 / self.load_spring_stiffness if self.load_spring_stiffness > 0 else 0.0
 
     def hydraulic_natural_frequency(self) -> float:
         """omega_h = sqrt(4 beta_e A_p^2 / (V_t M_t)), rad/s (eq. 57)."""
