@@ -1,0 +1,113 @@
+"""Spectral kurtosis over a 1/3-binary tree of frequency bands (Antoni's fast kurtogram).
+
+The tree has levels 0, 1, 1.6, 2, 2.6, ... (log2 of the number of bands: 2^k bands at level k,
+3 x 2^(k-1) at level k + 0.6).  Each band's complex envelope is obtained in the frequency domain:
+the signal's FFT restricted to the band, shifted to zero and inverse-transformed at the band's own
+(decimated) rate.  This is a tree of ideal filters instead of Antoni's quasi-analytic FIR bank:
+the same bands and the same statistic, at O(N log N) per level.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Kurtogram:
+    """Spectral kurtosis of every band of every level.
+
+    Attributes
+    ----------
+    levels : level of each row (0, 1, 1.6, 2, ...)
+    kurtosis : one array per level, its bands from 0 Hz up (SK, 0 for Gaussian noise)
+    fs : sample rate, Hz
+    band : (low, high) Hz of the band with the largest SK
+    level : level of that band
+    max_kurtosis : its SK
+    """
+
+    levels: list[float]
+    kurtosis: list[np.ndarray]
+    fs: float
+    band: tuple[float, float]
+    level: float
+    max_kurtosis: float
+
+    def band_edges(self, row: int) -> np.ndarray:
+        n = self.kurtosis[row].size
+        return np.linspace(0.0, self.fs / 2, n + 1)
+
+
+def _spectral_kurtosis(band: np.ndarray) -> float:
+    """SK of the complex envelope whose spectrum is ``band``: E|c|^4 / (E|c|^2)^2 - 2."""
+    power = np.abs(np.fft.ifft(band)) ** 2
+    mean = power.mean()
+    return float(power.dot(power) / power.size / (mean * mean) - 2.0) if mean > 0 else 0.0
+
+
+def _bands(spectrum: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
+    """SK and energy of each of ``n_bands`` equal bands of a one-sided spectrum."""
+    edges = np.linspace(0, spectrum.size, n_bands + 1).round().astype(int)
+    sk = np.array([_spectral_kurtosis(spectrum[a:b]) for a, b in zip(edges[:-1], edges[1:])])
+    energy = np.array([np.vdot(spectrum[a:b], spectrum[a:b]).real for a, b in zip(edges[:-1], edges[1:])])
+    return sk, energy
+
+
+def _with_noise_floor(sk, energy, n_bins, noise_power_per_bin):
+    """SK as a sensor with that white noise floor would measure it: Gaussian noise of power N
+    added to a band of power P scales the SK by (P / (P + N))^2."""
+    noise = noise_power_per_bin * n_bins
+    return sk * (energy / (energy + noise)) ** 2 if noise > 0 else sk
+
+
+def band_kurtosis(x: np.ndarray, fs: float, band: tuple[float, float], noise_floor: float = 0.0) -> float:
+    """Spectral kurtosis of ``x`` in one band (Hz), as the kurtogram computes it."""
+    x = np.asarray(x, dtype=float)
+    spectrum = np.fft.rfft(x - x.mean())
+    freqs = np.fft.rfftfreq(x.size, 1 / fs)
+    part = spectrum[(freqs >= band[0]) & (freqs < band[1])]
+    sk = _spectral_kurtosis(part)
+    return float(_with_noise_floor(sk, np.vdot(part, part).real, part.size, noise_floor**2 * x.size))
+
+
+def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
+                   noise_floor: float = 0.0, usable_fraction: float = 0.8,
+                   min_bandwidth: float = 0.0) -> Kurtogram:
+    """Kurtogram of ``x`` (sample rate ``fs`` Hz) down to bands of fs / 2^(max_level + 1).
+
+    ``max_level`` defaults to what keeps at least 256 samples in the narrowest band's envelope
+    (at most 7).  ``noise_floor`` is the RMS of the white noise a sensor adds (units of ``x``):
+    the SK of each band is the one it would have with that noise.  A measurement always has such
+    a floor, and near-empty bands then show SK near 0; a noise-free simulation has none, and its
+    near-empty bands hold round-off and the contact's tiny kinks, whose large SK means nothing.
+    Only bands below ``usable_fraction`` of the Nyquist frequency are candidates: above it lies
+    the anti-aliasing filter's transition band (the engine's filter is flat to 0.8 x fs/2, as a
+    DAQ's), whose content is attenuated and not to be trusted.  Bands narrower than
+    ``min_bandwidth`` (Hz) are not candidates either: a band must be wider than twice the highest
+    modulation frequency its envelope is to show.
+    """
+    x = np.asarray(x, dtype=float)
+    if max_level is None:
+        max_level = int(min(7, max(1, math.floor(math.log2(x.size / 2 / 256)))))
+    spectrum = np.fft.rfft(x - x.mean())[:-1]  # the Nyquist bin ends the last band
+    noise_per_bin = noise_floor**2 * x.size  # E|X_k|^2 of white noise of that RMS
+    levels, rows = [], []
+    for k in range(max_level + 1):
+        for n_bands, level in ((2**k, float(k)), (3 * 2 ** (k - 1), k + math.log2(1.5))):
+            if k == 0 and n_bands != 1:
+                continue
+            if k == max_level and n_bands != 2**k:
+                continue
+            sk, energy = _bands(spectrum, n_bands)
+            levels.append(round(level, 1))
+            rows.append(_with_noise_floor(sk, energy, spectrum.size / n_bands, noise_per_bin))
+    usable = usable_fraction * fs / 2
+    candidates = [np.where((np.linspace(0, fs / 2, row.size + 1)[1:] <= usable * (1 + 1e-9))
+                           & (fs / 2 / row.size >= min_bandwidth), row, -np.inf) for row in rows]
+    best_row = int(np.argmax([row.max() for row in candidates]))
+    best_band = int(np.argmax(candidates[best_row]))
+    width = fs / 2 / rows[best_row].size
+    return Kurtogram(levels=levels, kurtosis=rows, fs=fs,
+                     band=(best_band * width, (best_band + 1) * width),
+                     level=levels[best_row], max_kurtosis=float(rows[best_row][best_band]))

@@ -1,0 +1,40 @@
+"""Order tracking: resampling to the shaft-angle domain for variable speed."""
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+
+from app.analysis.envelope import amplitude_spectrum, bandpass, squared_envelope
+
+
+def angle_resample(x: np.ndarray, omega: np.ndarray, fs: float, samples_per_rev: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``x`` at uniform shaft-angle steps.
+
+    Parameters
+    ----------
+    x : signal sampled at ``fs`` Hz
+    omega : shaft speed at the same instants, rad/s (non-negative)
+    samples_per_rev : output samples per shaft revolution
+
+    Returns
+    -------
+    (shaft angle in revolutions, x at those angles), linear interpolation.
+    """
+    revolutions = cumulative_trapezoid(np.asarray(omega, dtype=float), dx=1 / fs, initial=0.0) / (2 * np.pi)
+    if np.any(np.diff(revolutions) < 0):
+        raise ValueError("the shaft turns backwards: order tracking needs omega >= 0")
+    grid = np.arange(0.0, revolutions[-1], 1.0 / samples_per_rev)
+    return grid, np.interp(grid, revolutions, x)
+
+
+def envelope_order_spectrum(x: np.ndarray, omega: np.ndarray, fs: float, band=None,
+                            samples_per_rev: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Squared envelope spectrum against shaft orders.
+
+    The band-pass and the envelope are taken in time (the resonance is fixed in Hz); only the
+    squared envelope is resampled to the angle domain (the fault repeats per revolution).
+    Returns (orders, amplitude).
+    """
+    envelope = squared_envelope(bandpass(x, fs, band))
+    _, resampled = angle_resample(envelope, omega, fs, samples_per_rev)
+    return amplitude_spectrum(resampled, samples_per_rev)
