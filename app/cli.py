@@ -13,6 +13,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from pydantic import ValidationError
 
 from app.scenario.errors import one_line
@@ -75,11 +77,78 @@ def cmd_simulate(args: argparse.Namespace) -> None:
         raise CliError(str(exc), EXIT_FAILED) from None
     finally:
         bar.close()
+    report = None
+    if args.report or args.figures:
+        from app.analysis import AnalysisError
+        from app.reports import report_for_simulation
+
+        if args.channel not in result.channels:
+            raise CliError(f"--channel {args.channel} is not among the outputs: "
+                           f"{', '.join(n for n in result.channels if n != 'time')}")
+        try:
+            report = report_for_simulation(result, args.channel)
+        except AnalysisError as exc:
+            raise CliError(f"cannot analyse {args.channel}: {exc}") from None
     _write_atomically(out, result.save_npz)
+    _write_report(report, args)
     if not args.quiet:
         n = result.channels["time"].size
         print(f"wrote {out}: {len(result.channels) - 1} channels x {n} samples at "
               f"{result.sample_rate:g} Hz in {result.wall_time:.2f} s", file=sys.stderr)
+        if report is not None:
+            d = report.analysis.diagnosis
+            print(f"diagnosis of {args.channel}: {d.label} (confidence {d.confidence:.2f})", file=sys.stderr)
+
+
+def _write_report(report, args) -> None:
+    """The PDF and the PNG figures of a report, if asked for (PDF written atomically)."""
+    if report is None:
+        return
+    from app.reports import write_pdf, write_pngs
+
+    if args.report:
+        _write_atomically(Path(args.report), lambda tmp: write_pdf(report, tmp))
+    if args.figures:
+        write_pngs(report, args.figures)
+
+
+def cmd_analyze(args: argparse.Namespace) -> None:
+    from app.analysis import AnalysisError, analyze
+    from app.analysis.readers import read_signal
+    from app.reports import ReportInput
+    from app.scenario import lookup_bearing
+
+    try:
+        entry = lookup_bearing(args.bearing)
+    except KeyError as exc:
+        raise CliError(exc.args[0]) from None
+    band = "kurtogram"
+    if args.full_band:
+        band = None
+    elif args.band:
+        band = tuple(args.band)
+    try:
+        signal = read_signal(args.signal, args.channel, args.sample_rate)
+        omega = signal.omega if args.speed_hz is None else None
+        analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
+                           pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
+                           speed_hz=args.speed_hz, omega=omega, band=band, prewhitening=args.prewhiten,
+                           noise_floor=args.noise_floor)
+    except AnalysisError as exc:
+        raise CliError(str(exc)) from None
+    if args.json:
+        print(json.dumps(analysis.summary(), indent=2))
+    else:
+        d = analysis.diagnosis
+        print(f"{Path(args.signal).name} [{signal.channel}], {signal.fs:g} Hz, {entry.designation} at "
+              f"{analysis.speed_hz:.3f} Hz: {d.label} (confidence {d.confidence:.2f}): {d.reason}")
+    report = ReportInput(
+        title=f"Measured signal: {Path(args.signal).name}", time=np.arange(signal.x.size) / signal.fs,
+        signal=signal.x, channel=signal.channel, unit=args.unit, analysis=analysis, omega=omega,
+        details={"file": str(args.signal), "bearing": f"{entry.designation} ({entry.description})",
+                 "speed": f"{analysis.speed_hz:.3f} Hz" + (" (from the omega column)" if omega is not None else "")},
+    )
+    _write_report(report, args)
 
 
 def cmd_frequencies(args: argparse.Namespace) -> None:
@@ -120,7 +189,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario JSON file, or - for standard input")
     p.add_argument("-o", "--output", required=True, help="output .npz file")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--report", help="also write the analysis report as this PDF")
+    p.add_argument("--figures", help="also write the report's figures as PNG files into this folder")
+    p.add_argument("--channel", default="acc_sensor", help="channel to analyse (default: acc_sensor)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("analyze", help="envelope analysis and diagnosis of a measured signal")
+    p.add_argument("signal", help="CSV (header optional), NPZ or WAV file")
+    p.add_argument("--bearing", required=True, help="catalog designation, e.g. 6205")
+    p.add_argument("--speed-hz", type=float, help="shaft speed, Hz (default: the file's omega column)")
+    p.add_argument("--sample-rate", type=float, help="sample rate, Hz (default: from the file)")
+    p.add_argument("--channel", help="column name or index (default: acc_sensor, acc_x or the first)")
+    band = p.add_mutually_exclusive_group()
+    band.add_argument("--band", type=float, nargs=2, metavar=("LOW", "HIGH"), help="demodulation band, Hz")
+    band.add_argument("--full-band", action="store_true", help="demodulate the whole band (no kurtogram)")
+    p.add_argument("--prewhiten", action="store_true", help="cepstral pre-whitening first")
+    p.add_argument("--noise-floor", type=float, default=0.01,
+                   help="sensor noise RMS in the signal's unit (default 0.01, about 1 mg in m/s^2)")
+    p.add_argument("--unit", default="m/s^2", help="unit of the signal, for the report (default m/s^2)")
+    p.add_argument("--report", help="write the report as this PDF")
+    p.add_argument("--figures", help="write the report's figures as PNG files into this folder")
+    p.add_argument("--json", action="store_true", help="print the analysis summary as JSON")
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("frequencies", help="characteristic defect frequencies of a bearing")
     p.add_argument("--bearing", default="paper", help="catalog designation (default: paper)")

@@ -1,0 +1,189 @@
+"""Multi-page PDF report and PNG figures of one analysed signal, byte-reproducible."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.figure import Figure
+
+from app.analysis.analyze import Analysis
+from app.analysis.envelope import amplitude_spectrum
+from app.analysis.faults import exclusive_scores
+from app.reports.figures import (
+    kurtogram_figure, operating_figure, ses_figure, spectrum_figure, time_trace_figure,
+)
+
+# Fixed metadata: the same input gives the same bytes.
+PDF_METADATA = {"Creator": "bearing-bench", "Producer": "bearing-bench", "CreationDate": None, "ModDate": None}
+PNG_METADATA = {"Software": None}
+DPI = 100
+
+
+@dataclass
+class ReportInput:
+    """What a report shows: one analysed channel, with its context.
+
+    ``scenario`` is the validated scenario of a simulation (None for a measured signal);
+    ``details`` are extra rows for the first page's table (for a measurement: file, bearing).
+    """
+
+    title: str
+    time: np.ndarray
+    signal: np.ndarray
+    channel: str
+    unit: str
+    analysis: Analysis
+    omega: np.ndarray | None = None
+    load: np.ndarray | None = None
+    scenario: dict | None = None
+    details: dict[str, str] = field(default_factory=dict)
+
+
+def _scenario_rows(scenario: dict) -> list[tuple[str, str]]:
+    b, op, sim = scenario["bearing"], scenario["operation"], scenario["simulation"]
+    rows = [
+        ("bearing", f"{b['designation'] or 'paper (default)'}: {b['n_balls']} balls, D_b {1e3 * b['ball_diameter']:.3f} mm, "
+                    f"D_p {1e3 * b['pitch_diameter']:.3f} mm, contact angle {b['contact_angle_deg']:g}°"),
+        ("slip", b["slip"]["mode"] if b["slip"]["mode"] == "off" else
+         f"{b['slip']['mode']}, angle {b['slip']['angle']:g} rad"),
+    ]
+    for i, d in enumerate(scenario["defects"]):
+        if d["location"] == "ball":
+            text = f"ball {d['ball']}: spall width {1e3 * d['width']:.3f} mm at {d['angle_deg']:g}°"
+        else:
+            text = (f"{d['location']} race at {d['angle_deg']:g}°: B {1e3 * d['width']:.3f} mm, "
+                    f"L {1e3 * d['length']:.3f} mm, H {1e3 * d['depth']:.3f} mm, shape {d['shape']}")
+        rows.append((f"defect {i + 1}", text))
+    if not scenario["defects"]:
+        rows.append(("defects", "none (healthy)"))
+    speed = (f"profile {op['speed_profile']}" if op["speed_profile"] else f"{op['speed_hz']:g} Hz")
+    load = (f"profile {op['load_profile']}" if op["load_profile"] else f"{op['load_n']:g} N")
+    rows.append(("operation", f"{op['mode']} mode, speed {speed}, load {load}"
+                 + (f", start {op['start']}" if op["mode"] == "bench" else "")))
+    rows.append(("record", f"{sim['duration']:g} s simulated from t = {sim['record_from']:g} s at "
+                           f"{sim['sample_rate']:g} Hz, seed {sim['seed']}"))
+    return rows
+
+
+def _table(ax, rows, col_widths, font=8.5, header=None):
+    ax.axis("off")
+    table = ax.table(cellText=[list(r) for r in rows], colLabels=header, loc="upper left",
+                     cellLoc="left", colLoc="left", colWidths=col_widths)
+    table.auto_set_font_size(False)
+    table.set_fontsize(font)
+    table.scale(1, 1.25)
+    return table
+
+
+def summary_page(report: ReportInput) -> Figure:
+    """Page 1: scenario, characteristic frequencies, metrics and diagnosis."""
+    a = report.analysis
+    fig = Figure(figsize=(8.27, 11.69))  # A4 portrait
+    fig.text(0.06, 0.965, report.title, fontsize=14, weight="bold")
+    d = a.diagnosis
+    fig.text(0.06, 0.94, f"Diagnosis: {d.label.upper()} (confidence {d.confidence:.2f})", fontsize=12,
+             color="tab:red" if d.label != "healthy" else "tab:green", weight="bold")
+    fig.text(0.06, 0.925, d.reason, fontsize=8)
+    context = _scenario_rows(report.scenario) if report.scenario else []
+    context += list(report.details.items())
+    _table(fig.add_axes((0.06, 0.70, 0.88, 0.21)), context or [("signal", report.channel)], [0.16, 0.84])
+
+    f = a.frequencies
+    unit = "order" if a.domain == "order" else "Hz"
+    freq_rows = [(name.upper(), f"{value:.4f} {unit}", f"{value / f.shaft:.4f}")
+                 for name, value in f.as_dict().items()]
+    _table(fig.add_axes((0.06, 0.53, 0.40, 0.15)), freq_rows, [0.3, 0.4, 0.3],
+           header=["frequency", f"at {a.speed_hz:.3f} Hz" if a.domain == "frequency" else "value", "order"])
+
+    m_raw, m_band = a.metrics_raw, a.metrics_band
+    metric_rows = [(name.replace("_", " "), f"{getattr(m_raw, name):.4g}", f"{getattr(m_band, name):.4g}")
+                   for name in ("rms", "peak", "crest_factor", "kurtosis")]
+    metric_rows.append(("spectral kurtosis", "", f"{a.band_kurtosis:.3g}"))
+    _table(fig.add_axes((0.54, 0.53, 0.40, 0.15)), metric_rows, [0.4, 0.3, 0.3],
+           header=[f"{report.channel} [{report.unit}]", "raw", "in band"])
+
+    scores = exclusive_scores(a.families, 0.02)
+    fam_rows = []
+    for fam in a.families:
+        first = fam.harmonics[0] if fam.harmonics else None
+        fam_rows.append((fam.name, f"{fam.base:.3f}", f"{fam.n_detected}/{len(fam.harmonics)}",
+                         f"{fam.n_sidebands_detected}" if fam.sideband_label else "-",
+                         f"{first.ratio_db:.1f}" if first else "-",
+                         f"{scores[fam.name]:.1f}" if fam.name in scores else "-"))
+    _table(fig.add_axes((0.06, 0.30, 0.88, 0.20)), fam_rows, [0.14, 0.16, 0.18, 0.16, 0.2, 0.16],
+           header=["family", f"base [{unit}]", "harmonics found", "sidebands", "1st line [dB]",
+                   "evidence [dB]"])
+    band = a.band
+    domain = (f"shaft orders (order tracking, speed spread {100 * a.speed_spread:.1f} %)"
+              if a.domain == "order" else "frequency")
+    method = (f"Demodulation band {band[0]:.0f}-{band[1]:.0f} Hz ({a.band_source}); spectrum against "
+              f"{domain}; line search ±2 %, detection 6 dB above the local median and above the sensor "
+              f"noise floor {a.noise_floor:g} {report.unit} RMS" + ("; cepstral pre-whitening" if a.prewhitened else "")
+              + ".")
+    fig.text(0.06, 0.27, method, fontsize=7.5, wrap=True)
+    return fig
+
+
+def report_figures(report: ReportInput) -> dict[str, Figure]:
+    """The figures of the report by name (the PNG names of the API)."""
+    a = report.analysis
+    fault = a.diagnosis.family
+    period = None
+    if fault is not None:
+        base = a.family(fault).base
+        period = 1 / (base * a.speed_hz) if a.domain == "order" else 1 / base
+    freqs, amplitude = amplitude_spectrum(report.signal, a.fs)
+    figures = {
+        "time": time_trace_figure(report.time, report.signal, report.channel, report.unit, period),
+        "spectrum": spectrum_figure(freqs, amplitude, a.band, report.unit),
+        "ses": ses_figure(a, report.unit),
+    }
+    if report.omega is not None or report.load is not None:
+        figures["operating"] = operating_figure(report.time, report.omega, report.load)
+    if a.kurtogram is not None:
+        figures["kurtogram"] = kurtogram_figure(a)
+    return figures
+
+
+PAGE_ORDER = ("time", "operating", "spectrum", "kurtogram", "ses")
+
+
+def write_pdf(report: ReportInput, path: str | Path) -> int:
+    """Write the report; returns the number of pages."""
+    figures = report_figures(report)
+    pages = [summary_page(report)] + [figures[name] for name in PAGE_ORDER if name in figures]
+    with PdfPages(path, metadata=PDF_METADATA) as pdf:
+        for page in pages:
+            pdf.savefig(page)
+    return len(pages)
+
+
+def write_pngs(report: ReportInput, folder: str | Path) -> list[Path]:
+    """Write every figure as ``folder/NAME.png``; returns the paths."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in report_figures(report).items():
+        path = folder / f"{name}.png"
+        fig.savefig(path, dpi=DPI, metadata=PNG_METADATA)
+        paths.append(path)
+    return paths
+
+
+def report_for_simulation(result, channel: str = "acc_sensor", analysis: Analysis | None = None,
+                          **options) -> ReportInput:
+    """A report of one channel of a :class:`~app.engine.SimulationResult`."""
+    from app.analysis.analyze import analyze_result
+    from app.scenario.channels import describe_channel
+
+    analysis = analysis or analyze_result(result, channel, **options)
+    name = result.scenario.get("name") or "simulation"
+    return ReportInput(
+        title=f"Bearing test bench: {name}", time=result.channels["time"], signal=result.channels[channel],
+        channel=channel, unit=describe_channel(channel).unit, analysis=analysis,
+        omega=result.channels.get("omega"), load=result.channels.get("load"), scenario=result.scenario,
+        details={"engine": f"version {result.engine_version}, scenario {result.scenario_hash[:12]}"},
+    )

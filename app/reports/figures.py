@@ -1,0 +1,159 @@
+"""Report figures, drawn with matplotlib's object API on the Agg canvas (no pyplot state).
+
+Each function takes arrays and plain values and returns a :class:`matplotlib.figure.Figure`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from app.analysis.analyze import Analysis
+
+FAMILY_COLOURS = {"BPFO": "tab:red", "BPFI": "tab:blue", "2xBSF": "tab:green", "BSF": "tab:olive",
+                  "FTF": "tab:purple", "shaft": "tab:gray"}
+SIZE = (11.0, 6.5)  # inches; at 100 dpi a 1100 x 650 PNG
+
+
+def envelope_for_display(t: np.ndarray, x: np.ndarray, columns: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max of ``x`` in each of ``columns`` blocks, interleaved: at screen resolution the
+    same picture as all the points (a waveform display's envelope), at a fraction of the cost."""
+    if x.size <= 2 * columns:
+        return t, x
+    block = x.size // columns
+    n = block * columns
+    shaped = x[:n].reshape(columns, block)
+    lows, highs = shaped.argmin(axis=1), shaped.argmax(axis=1)
+    first = np.minimum(lows, highs) + np.arange(columns) * block
+    second = np.maximum(lows, highs) + np.arange(columns) * block
+    index = np.column_stack([first, second]).ravel()
+    return t[index], x[index]
+
+
+def _new(rows: int = 1, cols: int = 1, **kwargs):
+    fig = Figure(figsize=SIZE, layout="constrained")
+    return fig, fig.subplots(rows, cols, **kwargs)
+
+
+def time_trace_figure(t: np.ndarray, x: np.ndarray, channel: str, unit: str, period: float | None) -> Figure:
+    """The whole record and a zoom on about four fault periods (or 50 ms)."""
+    fig, (whole, zoom) = _new(2, 1)
+    whole.plot(*envelope_for_display(t, x), lw=0.4, color="tab:blue")
+    whole.set(title=f"{channel}: whole record", xlabel="time [s]", ylabel=f"{channel} [{unit}]")
+    span = 4 * period if period else 0.05
+    centre = t[np.argmax(np.abs(x))]
+    start = min(max(t[0], centre - span / 2), max(t[0], t[-1] - span))
+    window = (t >= start) & (t <= start + span)
+    zoom.plot(1e3 * t[window], x[window], lw=0.7, color="tab:blue")
+    zoom.set(title=f"zoom on the largest impacts ({1e3 * span:.0f} ms)", xlabel="time [ms]",
+             ylabel=f"{channel} [{unit}]")
+    for ax in (whole, zoom):
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def operating_figure(t: np.ndarray, omega: np.ndarray | None, load: np.ndarray | None) -> Figure:
+    """Shaft speed (Hz) and radial load (kN) against time."""
+    fig, (speed_ax, load_ax) = _new(2, 1, sharex=True)
+    if omega is not None:
+        speed_ax.plot(t, omega / (2 * np.pi), color="tab:blue", lw=1.0)
+    speed_ax.set(title="operating point", ylabel="shaft speed [Hz]")
+    if load is not None:
+        load_ax.plot(t, load / 1e3, color="tab:red", lw=1.0)
+    load_ax.set(xlabel="time [s]", ylabel="radial load [kN]")
+    for ax in (speed_ax, load_ax):
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def spectrum_figure(freqs: np.ndarray, amplitude: np.ndarray, band: tuple[float, float], unit: str) -> Figure:
+    """Amplitude spectrum (log scale) with the demodulation band shaded."""
+    fig, ax = _new()
+    positive = np.maximum(amplitude, np.max(amplitude) * 1e-9)
+    block = max(1, positive.size // 3000)  # peak hold over blocks of bins, as an analyser shows it
+    n = positive.size // block * block
+    ax.semilogy(freqs[:n:block] / 1e3, positive[:n].reshape(-1, block).max(axis=1), lw=0.6, color="k",
+                label=f"peak hold over {block} bins ({block * (freqs[1] - freqs[0]):.2g} Hz)")
+    ax.axvspan(band[0] / 1e3, band[1] / 1e3, color="tab:orange", alpha=0.25,
+               label=f"demodulation band {band[0] / 1e3:.2f}-{band[1] / 1e3:.2f} kHz")
+    ax.set(title="amplitude spectrum", xlabel="frequency [kHz]", ylabel=f"amplitude [{unit}]")
+    ax.legend(loc="upper right")
+    ax.grid(alpha=0.3, which="both")
+    return fig
+
+
+def kurtogram_figure(analysis: Analysis) -> Figure:
+    """Spectral kurtosis of every band of every level, the chosen band outlined."""
+    k = analysis.kurtogram
+    fig, ax = _new()
+    n_max = max(row.size for row in k.kurtosis)
+    image = np.vstack([np.repeat(row, n_max // row.size) if n_max % row.size == 0
+                       else np.interp(np.linspace(0, row.size, n_max, endpoint=False),
+                                      np.arange(row.size), row) for row in k.kurtosis])
+    mesh = ax.imshow(np.maximum(image, 0), aspect="auto", origin="upper", cmap="viridis",
+                     extent=(0, k.fs / 2e3, len(k.levels) - 0.5, -0.5), interpolation="nearest")
+    ax.set_yticks(range(len(k.levels)), [f"{lv:g}" for lv in k.levels])
+    usable = 0.8 * k.fs / 2e3
+    ax.axvspan(usable, k.fs / 2e3, facecolor="none", edgecolor="white", hatch="//", lw=0,
+               label="anti-aliasing transition band (not a candidate)")
+    ax.legend(loc="lower left", fontsize=8)
+    low, high = k.band
+    row = k.levels.index(k.level)
+    ax.add_patch(_rectangle(low / 1e3, row - 0.5, (high - low) / 1e3, 1.0))
+    ax.set(title=f"fast kurtogram: max SK {k.max_kurtosis:.1f} at level {k.level:g}, "
+                 f"{low / 1e3:.2f}-{high / 1e3:.2f} kHz", xlabel="frequency [kHz]", ylabel="level")
+    fig.colorbar(mesh, ax=ax, label="spectral kurtosis")
+    return fig
+
+
+def _rectangle(x, y, w, h):
+    from matplotlib.patches import Rectangle
+
+    return Rectangle((x, y), w, h, fill=False, edgecolor="red", lw=2)
+
+
+def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
+    """Squared envelope spectrum: the diagnosed family's harmonics (dashed, labelled), sidebands
+    (dotted) and detected peaks (markers) drawn boldly, the other defect families faintly."""
+    fig, ax = _new()
+    order = analysis.domain == "order"
+    x, y = analysis.spectrum_x, analysis.spectrum
+    emphasis = analysis.diagnosis.family
+    defect = [analysis.family(name) for name in ("BPFO", "BPFI", "2xBSF")]
+    top = 1.08 * max(line.expected for f in defect for line in f.lines)
+    keep = (x > 0) & (x <= top)
+    ax.plot(x[keep], y[keep], lw=0.7, color="k", label="SES")
+    peak = y[keep].max()
+    for family in defect + [analysis.family("FTF"), analysis.family("shaft")]:
+        colour = FAMILY_COLOURS[family.name]
+        bold = family.name == emphasis or (emphasis is None and family in defect)
+        context = family.name in ("FTF", "shaft")
+        for line in family.lines:
+            if line.offset and not bold:
+                continue
+            if context and line.order > 3:
+                continue
+            ax.axvline(line.expected, color=colour, ls="--" if line.offset == 0 else ":",
+                       lw=1.1 if bold else 0.7, alpha=0.9 if bold else 0.35)
+            if bold and line.offset == 0:
+                ax.text(line.expected, peak * 1.03, f"{line.order}×{family.name}", color=colour, fontsize=8,
+                        rotation=90, ha="right", va="bottom")
+            if bold and line.detected:
+                ax.plot(line.found, line.amplitude, "o" if line.offset == 0 else "v", color=colour, ms=6,
+                        mfc=colour if line.offset == 0 else "none")
+        base = f"{family.base:.3f}" + (" orders" if order else " Hz")
+        side = f", {family.sideband_label} sidebands dotted" if bold and family.sideband_label else ""
+        ax.plot([], [], color=colour, ls="--", alpha=0.9 if bold else 0.4, label=f"{family.name} {base}{side}")
+    if emphasis:
+        ax.plot([], [], "o", color="k", ms=5, label="detected harmonic")
+        if analysis.family(emphasis).sideband_label:
+            ax.plot([], [], "v", color="k", mfc="none", ms=5, label="detected sideband")
+    ax.set_ylim(0, peak * 1.3)
+    d = analysis.diagnosis
+    ax.set(xlabel="order of shaft speed" if order else "frequency [Hz]",
+           ylabel=f"squared envelope amplitude [({unit})²]" if unit else "squared envelope amplitude",
+           title=f"squared envelope spectrum, band {analysis.band[0] / 1e3:.2f}-{analysis.band[1] / 1e3:.2f} kHz; "
+                 f"diagnosis: {d.label} (confidence {d.confidence:.2f})")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig

@@ -1,0 +1,117 @@
+"""Reports (PDF and PNG) and the analysis command line, end to end."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+from scipy.io import wavfile
+
+from app.engine import simulate
+from app.reports import report_for_simulation, write_pdf, write_pngs
+
+
+@pytest.fixture(scope="module")
+def outer_result():
+    return simulate({"name": "report test: outer race", "defects": [{"location": "outer"}],
+                     "operation": {"mode": "bench", "start": "steady"},
+                     "simulation": {"duration": 1.5, "sample_rate": 50000},
+                     "outputs": ["acc_sensor", "acc_x", "omega", "load"]})
+
+
+def bench(*args):
+    return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_pdf_has_its_pages_renders_and_is_reproducible(outer_result, tmp_path):
+    report = report_for_simulation(outer_result)
+    assert report.analysis.diagnosis.label == "outer race"
+    first, second = tmp_path / "a.pdf", tmp_path / "b.pdf"
+    pages = write_pdf(report, first)
+    write_pdf(report_for_simulation(outer_result), second)
+    assert pages == 6  # summary, time, operating, spectrum, kurtogram, SES
+    data = first.read_bytes()
+    assert data.startswith(b"%PDF") and data.count(b"/Type /Page\n") + data.count(b"/Type /Page ") >= 1
+    assert data == second.read_bytes()
+    if shutil.which("pdftoppm") is None:
+        pytest.skip("pdftoppm (poppler-utils) is not installed: .ci/run installs it")
+    subprocess.run(["pdftoppm", "-r", "40", "-png", str(first), str(tmp_path / "page")], check=True)
+    rendered = sorted(tmp_path.glob("page-*.png"))
+    assert len(rendered) == pages
+    for page in rendered:
+        image = imread(page)
+        assert image.std() > 0.01  # not blank
+
+
+def test_png_figures_decode_with_the_expected_size_and_content(outer_result, tmp_path):
+    paths = write_pngs(report_for_simulation(outer_result), tmp_path / "figures")
+    assert {p.stem for p in paths} == {"time", "operating", "spectrum", "kurtogram", "ses"}
+    for path in paths:
+        image = imread(path)
+        assert image.shape[:2] == (650, 1100), path.name
+        assert image[..., :3].std() > 0.02, path.name
+    again = write_pngs(report_for_simulation(outer_result), tmp_path / "again")
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(sorted(paths), sorted(again)))
+
+
+def test_simulate_writes_a_report_and_figures(tmp_path):
+    scenario = tmp_path / "s.json"
+    scenario.write_text(json.dumps({"defects": [{"location": "inner"}], "operation": {"mode": "prescribed"},
+                                    "simulation": {"duration": 1.5, "sample_rate": 50000}}))
+    done = bench("simulate", str(scenario), "-o", str(tmp_path / "o.npz"), "--report", str(tmp_path / "r.pdf"),
+                 "--figures", str(tmp_path / "fig"))
+    assert done.returncode == 0, done.stderr
+    assert "diagnosis of acc_sensor: inner race" in done.stderr
+    assert (tmp_path / "r.pdf").read_bytes().startswith(b"%PDF")
+    assert (tmp_path / "fig" / "ses.png").exists()
+
+
+@pytest.mark.parametrize("kind", ["csv", "npz", "wav"])
+def test_analyze_reads_measured_formats(outer_result, tmp_path, kind):
+    x, fs = outer_result["acc_sensor"], outer_result.sample_rate
+    if kind == "csv":
+        path = tmp_path / "m.csv"
+        np.savetxt(path, np.column_stack([outer_result["time"], x]), delimiter=",", header="time,accel",
+                   comments="")
+        args = ["--channel", "accel"]
+    elif kind == "npz":
+        path = tmp_path / "m.npz"
+        outer_result.save_npz(path)
+        args = []
+    else:
+        path = tmp_path / "m.wav"
+        wavfile.write(path, int(fs), (x / np.abs(x).max() * 30000).astype(np.int16))
+        args = ["--noise-floor", "1e-4", "--unit", "full scale"]
+    done = bench("analyze", str(path), "--bearing", "paper", "--speed-hz", "10", *args,
+                 "--report", str(tmp_path / "r.pdf"), "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["diagnosis"]["label"] == "outer race"
+    bpfo = next(f for f in summary["families"] if f["name"] == "BPFO")["lines"][0]
+    assert bpfo["found"] == pytest.approx(35.913, rel=0.01)
+    assert (tmp_path / "r.pdf").exists()
+
+
+@pytest.mark.parametrize(
+    "content, args, message",
+    [
+        ("", ["--sample-rate", "1000"], "is empty"),
+        ("\n".join(["nan"] * 3000), ["--sample-rate", "1000"], "NaN"),
+        ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=200)), ["--sample-rate", "1000"], "samples"),
+        ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=3000)), [], "sample rate"),
+        ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=3000)), ["--sample-rate", "1000", "--bearing", "7777"],
+         "unknown bearing"),
+    ],
+)
+def test_bad_signals_give_one_line_and_no_file(tmp_path, content, args, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    bearing = [] if "--bearing" in args else ["--bearing", "paper"]
+    done = bench("analyze", str(path), *bearing, "--speed-hz", "10", *args, "--report", str(tmp_path / "r.pdf"))
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert not (tmp_path / "r.pdf").exists()
