@@ -283,6 +283,51 @@ def bench_open_loop(rows):
                      f"{100 * (f_sim / theory - 1):+.2f} %"))
 
 
+def diagnosis_rows(rows):
+    """The analysis (app.analysis) on the housing accelerometer of simulated defects."""
+    from app.analysis import analyze_result
+    from app.scenario import lookup_bearing
+
+    family = {"outer": "BPFO", "inner": "BPFI", "ball": "2xBSF", None: None}
+    for designation, speed in (("paper", 10.0), ("6205", 29.95)):
+        b = lookup_bearing(designation)
+        theory = fault_frequencies(b.n_balls, b.ball_diameter, b.pitch_diameter, speed)
+        expected = {"BPFO": theory.bpfo, "BPFI": theory.bpfi, "2xBSF": 2 * theory.bsf}
+        for location in ("outer", "inner", "ball", None):
+            r = simulate({"bearing": {"designation": designation},
+                          "defects": [{"location": location}] if location else [],
+                          "operation": {"mode": "prescribed", "speed_hz": speed},
+                          "simulation": {"duration": 2.0, "sample_rate": 50000}, "outputs": ["acc_sensor", "omega"]})
+            a = analyze_result(r)
+            d = a.diagnosis
+            what = f"diagnosis, {designation} at {speed:g} Hz, {location or 'healthy'} (acc_sensor, 2 s, 50 kHz)"
+            if family[location]:
+                line = a.family(family[location]).harmonics[0]
+                theo = expected[family[location]]
+                rows.append((what, f"{family[location]} {theo:.3f} Hz", "",
+                             f"{d.label} ({d.confidence:.2f}); peak {line.found:.3f} Hz",
+                             f"{100 * (line.found / theo - 1):+.2f} %"))
+            else:
+                rows.append((what, "healthy", "", f"{d.label} ({d.confidence:.2f}); SK {a.band_kurtosis:.2f}", ""))
+
+
+def report_pages():
+    """Pages of a report, as an expert reads them (docs/report_*.png)."""
+    import subprocess
+    import tempfile
+
+    from app.reports import report_for_simulation, write_pdf
+
+    r = simulate(load_scenario(EXAMPLES / "cwru_like_outer.json"))
+    with tempfile.TemporaryDirectory() as folder:
+        pdf = Path(folder) / "report.pdf"
+        write_pdf(report_for_simulation(r), pdf)
+        for page, name in ((1, "report_summary"), (6, "report_ses")):
+            subprocess.run(["pdftoppm", "-r", "80", "-png", "-singlefile", "-f", str(page), "-l", str(page),
+                            str(pdf), str(DOCS / name)], check=True)
+            print(f"wrote docs/{name}.png")
+
+
 def main():
     rows = []
     for name, value, theory in [("BPFO", PAPER.bpfo, "35.913"), ("BPFI", PAPER.bpfi, "54.087"),
@@ -296,6 +341,8 @@ def main():
     convergence(rows)
     bench_open_loop(rows)
     bench_start_up(rows)
+    diagnosis_rows(rows)
+    report_pages()
     table = ["| check | theory | paper | simulated | deviation |", "|---|---|---|---|---|"]
     table += ["| " + " | ".join(row) + " |" for row in rows]
     text = (DOCS / "validation.md").read_text()

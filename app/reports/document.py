@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,8 +64,11 @@ def _scenario_rows(scenario: dict) -> list[tuple[str, str]]:
     load = (f"profile {op['load_profile']}" if op["load_profile"] else f"{op['load_n']:g} N")
     rows.append(("operation", f"{op['mode']} mode, speed {speed}, load {load}"
                  + (f", start {op['start']}" if op["mode"] == "bench" else "")))
-    rows.append(("record", f"{sim['duration']:g} s simulated from t = {sim['record_from']:g} s at "
+    rows.append(("record", f"{sim['duration']:g} s simulated, recorded from t = {sim['record_from']:g} s at "
                            f"{sim['sample_rate']:g} Hz, seed {sim['seed']}"))
+    noise = scenario["noise"]
+    if noise["snr_db"] is not None:
+        rows.append(("noise", f"white, SNR {noise['snr_db']:g} dB on {', '.join(noise['channels'])}"))
     return rows
 
 
@@ -82,14 +86,14 @@ def summary_page(report: ReportInput) -> Figure:
     """Page 1: scenario, characteristic frequencies, metrics and diagnosis."""
     a = report.analysis
     fig = Figure(figsize=(8.27, 11.69))  # A4 portrait
-    fig.text(0.06, 0.965, report.title, fontsize=14, weight="bold")
+    fig.text(0.06, 0.975, "\n".join(textwrap.wrap(report.title, 80)), fontsize=12, weight="bold", va="top")
     d = a.diagnosis
-    fig.text(0.06, 0.94, f"Diagnosis: {d.label.upper()} (confidence {d.confidence:.2f})", fontsize=12,
+    fig.text(0.06, 0.925, f"Diagnosis: {d.label.upper()} (confidence {d.confidence:.2f})", fontsize=12,
              color="tab:red" if d.label != "healthy" else "tab:green", weight="bold")
-    fig.text(0.06, 0.925, d.reason, fontsize=8)
+    fig.text(0.06, 0.91, d.reason, fontsize=8)
     context = _scenario_rows(report.scenario) if report.scenario else []
     context += list(report.details.items())
-    _table(fig.add_axes((0.06, 0.70, 0.88, 0.21)), context or [("signal", report.channel)], [0.16, 0.84])
+    _table(fig.add_axes((0.06, 0.67, 0.88, 0.225)), context or [("signal", report.channel)], [0.16, 0.84])
 
     f = a.frequencies
     unit = "order" if a.domain == "order" else "Hz"
