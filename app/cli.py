@@ -181,6 +181,20 @@ def cmd_frequencies(args: argparse.Namespace) -> None:
         print(f"{name.upper():6}{hz:12.4f}{hz / args.speed_hz:10.4f}")
 
 
+def cmd_migrate(args: argparse.Namespace) -> None:
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from app.core.config import get_settings
+    from app.store.migrate import upgrade
+
+    url = args.database_url or get_settings().database_url
+    try:
+        upgrade(url)
+    except SQLAlchemyError as exc:
+        raise CliError(f"cannot migrate {url}: {exc.__class__.__name__}: {str(exc).splitlines()[0]}", EXIT_FAILED) from None
+    print(f"database {url} is at the newest schema", file=sys.stderr)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench", description="Virtual bearing test bench.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -221,6 +235,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--contact-angle-deg", type=float, help="override the contact angle, degrees")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_frequencies)
+
+    p = sub.add_parser("migrate", help="bring the result database to the newest schema")
+    p.add_argument("--database-url", help="SQLAlchemy URL (default: BENCH_DATABASE_URL or sqlite:///var/bench.db)")
+    p.set_defaults(func=cmd_migrate)
     return parser
 
 

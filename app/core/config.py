@@ -19,6 +19,12 @@ class Settings(BaseSettings):
         60.0, gt=0, description="Cap on the total simulated time of one scenario, in s."
     )
     max_defects: int = Field(64, gt=0, description="Cap on the number of defects in one scenario.")
+    database_url: str = Field(
+        "sqlite:///var/bench.db",
+        description="SQLAlchemy URL of the result database (SQLite file by default; PostgreSQL later).",
+    )
+    lease_seconds: float = Field(30.0, gt=0, description="A running job's lease, renewed by heartbeats, s.")
+    max_attempts: int = Field(3, gt=0, description="Runs of a job before it fails for good.")
 
 
 @lru_cache

@@ -1,0 +1,1 @@
+"""The job queue: submission, atomic claims with leases, heartbeats, rescue, completion."""

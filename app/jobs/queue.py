@@ -1,0 +1,212 @@
+"""Queue operations on the jobs table; each is one short transaction.
+
+A job moves queued -> running -> succeeded | failed | cancelled.  A worker claims the best queued
+job (highest priority, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
+``FOR UPDATE SKIP LOCKED`` on PostgreSQL (SQLite serialises writers anyway, and ignores it).  The
+claim carries a lease that heartbeats renew; the rescuer re-queues jobs whose lease expired (a
+worker killed, a machine lost) until ``max_attempts``, then fails them with the reason.  Every
+state change of a running job checks that the worker still holds it, so a worker that lost its
+lease can never complete a job someone else re-ran.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import uuid
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+
+from sqlalchemy import select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.scenario.models import Scenario
+from app.store.db import transaction
+from app.store.models import Artefact, Job, Result
+
+
+class IdempotencyConflict(ValueError):
+    """The Idempotency-Key was used before with a different request."""
+
+
+class NotFound(LookupError):
+    """No such job."""
+
+
+def utcnow() -> datetime:
+    """Naive UTC: what the database stores on SQLite and PostgreSQL alike."""
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+def request_hash(scenario: Scenario, priority: int, tags: list[str]) -> str:
+    body = json.dumps({"scenario": scenario.canonical_json(), "priority": priority, "tags": sorted(tags)})
+    return hashlib.sha256(body.encode()).hexdigest()
+
+
+def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int = 0, tags: list[str] = (),
+           owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = 3
+           ) -> tuple[Job, bool]:
+    """Queue a job; returns (job, created).  A repeated ``idempotency_key`` of the same owner
+    returns the first job if the request is the same, and raises :class:`IdempotencyConflict`
+    if it differs."""
+    tags = list(tags)
+    digest = request_hash(scenario, priority, tags)
+
+    def existing(session) -> Job | None:
+        if idempotency_key is None:
+            return None
+        job = session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
+        if job is not None and job.request_hash != digest:
+            raise IdempotencyConflict(f"Idempotency-Key {idempotency_key!r} was used with another request")
+        return job
+
+    try:
+        with transaction(factory) as session:
+            job = existing(session)
+            if job is not None:
+                return job, False
+            job = Job(id=uuid.uuid4().hex, status="queued", priority=priority, scenario=scenario.canonical_json(),
+                      scenario_hash=scenario.content_hash(), tags=json.dumps(tags), owner_id=owner_id,
+                      idempotency_key=idempotency_key, request_hash=digest, attempts=0,
+                      max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=utcnow())
+            session.add(job)
+        return job, True
+    except IntegrityError:
+        # Another request with the same key won the race: it is the job.
+        with transaction(factory) as session:
+            job = existing(session)
+        if job is None:
+            raise
+        return job, False
+
+
+def claim(factory: sessionmaker[Session], worker_id: str, lease_seconds: float) -> Job | None:
+    """Atomically take the next queued job for ``worker_id``; None when the queue is empty."""
+    now = utcnow()
+    candidate = (
+        select(Job.id).where(Job.status == "queued")
+        .order_by(Job.priority.desc(), Job.created_at, Job.id).limit(1)
+        .with_for_update(skip_locked=True).scalar_subquery()
+    )
+    with transaction(factory) as session:
+        job_id = session.scalar(
+            update(Job).where(Job.id == candidate, Job.status == "queued")
+            .values(status="running", worker_id=worker_id, attempts=Job.attempts + 1, started_at=now,
+                    lease_expires_at=now + timedelta(seconds=lease_seconds), progress=0.0)
+            .returning(Job.id)
+        )
+        return session.get(Job, job_id) if job_id else None
+
+
+def heartbeat(factory: sessionmaker[Session], job_id: str, worker_id: str, progress: float,
+              lease_seconds: float) -> bool:
+    """Renew the lease and record progress; False when the worker should stop (the job was
+    cancelled, or its lease was lost to the rescuer)."""
+    with transaction(factory) as session:
+        cancel = session.scalar(
+            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+            .values(progress=progress, lease_expires_at=utcnow() + timedelta(seconds=lease_seconds))
+            .returning(Job.cancel_requested)
+        )
+    return cancel is False
+
+
+def rescue_expired(factory: sessionmaker[Session]) -> tuple[int, int]:
+    """Re-queue running jobs whose lease expired, or fail those out of attempts.
+
+    Returns (re-queued, failed).
+    """
+    now = utcnow()
+    expired = (Job.status == "running") & (Job.lease_expires_at < now)
+    with transaction(factory) as session:
+        failed = session.execute(
+            update(Job).where(expired, Job.attempts >= Job.max_attempts)
+            .values(status="failed", finished_at=now, worker_id=None,
+                    error="the worker stopped answering (lease expired) on every attempt")
+        ).rowcount
+        requeued = session.execute(
+            update(Job).where(expired, Job.attempts < Job.max_attempts)
+            .values(status="queued", worker_id=None, lease_expires_at=None, progress=0.0)
+        ).rowcount
+    return requeued, failed
+
+
+def _finish(session: Session, job_id: str, worker_id: str, status: str, error: str | None = None) -> bool:
+    return session.scalar(
+        update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+        .values(status=status, finished_at=utcnow(), lease_expires_at=None, error=error,
+                progress=1.0 if status == "succeeded" else Job.progress)
+        .returning(Job.id)
+    ) is not None
+
+
+@dataclass
+class ArtefactData:
+    name: str
+    media_type: str
+    content: bytes
+
+
+def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, summary: dict, signals: bytes,
+             sample_rate: float, engine_version: str, artefacts: list[ArtefactData] = ()) -> bool:
+    """Store the result and artefacts and mark the job succeeded, all in one transaction.
+
+    False (and nothing stored) if the worker no longer holds the job.
+    """
+    try:
+        with transaction(factory) as session:
+            if not _finish(session, job_id, worker_id, "succeeded"):
+                raise _LostJob
+            _store_result(session, job_id, summary, signals, sample_rate, engine_version, artefacts)
+    except _LostJob:
+        return False
+    return True
+
+
+class _LostJob(Exception):
+    """Raised inside a transaction to roll it back: the worker no longer holds the job."""
+
+
+def _store_result(session, job_id, summary, signals, sample_rate, engine_version, artefacts) -> None:
+    now = utcnow()
+    session.add(Result(job_id=job_id, summary=json.dumps(summary), signals=signals, sample_rate=sample_rate,
+                       engine_version=engine_version, created_at=now))
+    for a in artefacts:
+        session.add(Artefact(job_id=job_id, name=a.name, media_type=a.media_type, content=a.content,
+                             etag=hashlib.sha256(a.content).hexdigest(), created_at=now))
+
+
+def fail(factory: sessionmaker[Session], job_id: str, worker_id: str, error: str) -> bool:
+    """Mark a running job failed with ``error``; False if the worker no longer holds it."""
+    with transaction(factory) as session:
+        return _finish(session, job_id, worker_id, "failed", error)
+
+
+def mark_cancelled(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
+    """The worker stopped a job whose cancellation was requested."""
+    with transaction(factory) as session:
+        return _finish(session, job_id, worker_id, "cancelled", "cancelled while running")
+
+
+def cancel(factory: sessionmaker[Session], job_id: str) -> Job:
+    """Cancel a queued job at once; ask the worker of a running one to stop.  Finished jobs are
+    left as they are.  Raises :class:`NotFound`."""
+    with transaction(factory) as session:
+        job = session.get(Job, job_id)
+        if job is None:
+            raise NotFound(job_id)
+        if job.status == "queued":
+            job.status, job.finished_at = "cancelled", utcnow()
+        elif job.status == "running":
+            job.cancel_requested = True
+        session.flush()
+        return job
+
+
+def get(factory: sessionmaker[Session], job_id: str) -> Job:
+    with factory() as session:
+        job = session.get(Job, job_id)
+        if job is None:
+            raise NotFound(job_id)
+        return job

@@ -1,0 +1,1 @@
+"""The result database: tables, engine and sessions."""

@@ -1,0 +1,165 @@
+"""The job queue on a real SQLite file: claims, leases, rescue, idempotency, completion."""
+
+import multiprocessing
+import time
+
+import pytest
+from sqlalchemy import inspect, select
+
+from app.jobs import queue
+from app.scenario import load_scenario
+from app.store.db import make_engine, session_factory
+from app.store.migrate import downgrade, upgrade
+from app.store.models import Artefact, Base, Job, Result
+
+SCENARIO = load_scenario({"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01}})
+
+
+@pytest.fixture
+def database(tmp_path):
+    url = f"sqlite:///{tmp_path / 'bench.db'}"
+    upgrade(url)
+    engine = make_engine(url)
+    yield url, session_factory(engine)
+    engine.dispose()
+
+
+def test_migrations_go_up_and_down_and_match_the_models(tmp_path):
+    url = f"sqlite:///{tmp_path / 'm.db'}"
+    upgrade(url)
+    engine = make_engine(url)
+    tables = set(inspect(engine).get_table_names())
+    assert {"jobs", "results", "artefacts", "api_keys", "alembic_version"} <= tables
+    from alembic.autogenerate import compare_metadata
+    from alembic.migration import MigrationContext
+
+    with engine.connect() as connection:
+        differences = compare_metadata(MigrationContext.configure(connection), Base.metadata)
+    assert differences == []
+    engine.dispose()
+    downgrade(url)
+    engine = make_engine(url)
+    assert set(inspect(engine).get_table_names()) == {"alembic_version"}
+    engine.dispose()
+
+
+def test_jobs_are_claimed_by_priority_then_age_and_only_once(database):
+    _, factory = database
+    low, _ = queue.submit(factory, SCENARIO, priority=0)
+    high, _ = queue.submit(factory, SCENARIO, priority=5)
+    later, _ = queue.submit(factory, SCENARIO, priority=0)
+    order = [queue.claim(factory, "w1", 30).id for _ in range(3)]
+    assert order == [high.id, low.id, later.id]
+    assert queue.claim(factory, "w1", 30) is None
+    job = queue.get(factory, high.id)
+    assert job.status == "running" and job.attempts == 1 and job.worker_id == "w1"
+
+
+def _claim_all(url, worker, out):
+    factory = session_factory(make_engine(url))
+    claimed = []
+    while (job := queue.claim(factory, worker, 30)) is not None:
+        claimed.append(job.id)
+    out.put(claimed)
+
+
+def test_concurrent_workers_never_claim_the_same_job(database):
+    url, factory = database
+    ids = {queue.submit(factory, SCENARIO)[0].id for _ in range(120)}
+    out = multiprocessing.get_context("spawn").Queue()
+    procs = [multiprocessing.get_context("spawn").Process(target=_claim_all, args=(url, f"w{i}", out))
+             for i in range(4)]
+    for p in procs:
+        p.start()
+    claimed = [job for _ in procs for job in out.get(timeout=120)]
+    for p in procs:
+        p.join(timeout=30)
+    assert len(claimed) == len(ids) and set(claimed) == ids  # each exactly once
+
+
+def test_expired_leases_are_rescued_until_the_attempts_run_out(database):
+    _, factory = database
+    job, _ = queue.submit(factory, SCENARIO, max_attempts=2)
+    assert queue.claim(factory, "dead-1", lease_seconds=0.05).id == job.id
+    time.sleep(0.1)
+    assert queue.rescue_expired(factory) == (1, 0)
+    assert queue.get(factory, job.id).status == "queued"
+    # The first worker comes back too late: it no longer holds the job.
+    assert queue.heartbeat(factory, job.id, "dead-1", 0.5, 30) is False
+    assert queue.claim(factory, "dead-2", lease_seconds=0.05).id == job.id
+    time.sleep(0.1)
+    assert queue.rescue_expired(factory) == (0, 1)
+    failed = queue.get(factory, job.id)
+    assert failed.status == "failed" and failed.attempts == 2 and "lease expired" in failed.error
+
+
+def test_heartbeat_renews_the_lease_and_reports_cancellation(database):
+    _, factory = database
+    job, _ = queue.submit(factory, SCENARIO)
+    queue.claim(factory, "w", lease_seconds=0.2)
+    for _ in range(3):
+        time.sleep(0.1)
+        assert queue.heartbeat(factory, job.id, "w", 0.3, lease_seconds=0.2) is True
+        assert queue.rescue_expired(factory) == (0, 0)
+    assert queue.get(factory, job.id).progress == pytest.approx(0.3)
+    queue.cancel(factory, job.id)
+    assert queue.heartbeat(factory, job.id, "w", 0.4, 0.2) is False  # stop
+    assert queue.mark_cancelled(factory, job.id, "w")
+    assert queue.get(factory, job.id).status == "cancelled"
+
+
+def test_a_queued_job_is_cancelled_at_once_and_never_claimed(database):
+    _, factory = database
+    job, _ = queue.submit(factory, SCENARIO)
+    assert queue.cancel(factory, job.id).status == "cancelled"
+    assert queue.claim(factory, "w", 30) is None
+    with pytest.raises(queue.NotFound):
+        queue.cancel(factory, "nope")
+
+
+def test_idempotency_key_returns_the_first_job_or_refuses_another_request(database):
+    _, factory = database
+    first, created = queue.submit(factory, SCENARIO, idempotency_key="k1")
+    again, created_again = queue.submit(factory, SCENARIO, idempotency_key="k1")
+    assert created and not created_again and again.id == first.id
+    with pytest.raises(queue.IdempotencyConflict):
+        queue.submit(factory, SCENARIO, priority=3, idempotency_key="k1")
+    other, created_other = queue.submit(factory, SCENARIO, idempotency_key="k2")
+    assert created_other and other.id != first.id
+
+
+def test_completion_stores_result_and_artefacts_atomically_and_only_for_the_holder(database):
+    _, factory = database
+    job, _ = queue.submit(factory, SCENARIO)
+    queue.claim(factory, "w", 30)
+    artefacts = [queue.ArtefactData("report.pdf", "application/pdf", b"%PDF-1.4 test")]
+    assert not queue.complete(factory, job.id, "intruder", summary={}, signals=b"x", sample_rate=1.0,
+                              engine_version="0", artefacts=artefacts)
+    with factory() as session:
+        assert session.scalar(select(Result).where(Result.job_id == job.id)) is None
+    assert queue.complete(factory, job.id, "w", summary={"ok": 1}, signals=b"npz", sample_rate=50000.0,
+                          engine_version="0.2.0", artefacts=artefacts)
+    with factory() as session:
+        done = session.get(Job, job.id)
+        assert done.status == "succeeded" and done.progress == 1.0
+        assert session.get(Result, job.id).signals == b"npz"
+        stored = session.scalar(select(Artefact).where(Artefact.job_id == job.id))
+        assert stored.name == "report.pdf" and len(stored.etag) == 64
+    # A second completion (a late duplicate) changes nothing.
+    assert not queue.complete(factory, job.id, "w", summary={}, signals=b"", sample_rate=1.0, engine_version="0")
+
+
+def test_bench_migrate_creates_the_schema(tmp_path):
+    import subprocess
+    import sys
+
+    url = f"sqlite:///{tmp_path / 'sub' / 'cli.db'}"
+    done = subprocess.run([sys.executable, "-m", "app.cli", "migrate", "--database-url", url],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    engine = make_engine(url)
+    assert "jobs" in inspect(engine).get_table_names()
+    engine.dispose()
+    bad = subprocess.run([sys.executable, "-m", "app.cli", "migrate", "--database-url", "postgresql+nodriver://x/y"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and len(bad.stderr.strip().splitlines()) == 1
