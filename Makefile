@@ -15,9 +15,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# Until the service exists: simulate the paper's case A (outer race) and write its signals.
+# The whole service for one local user: API on http://127.0.0.1:8000 without API keys (loopback
+# only), worker processes, SQLite under var/ (migrated on start).  Ctrl-C stops it.
 run: install
-	$(VENV)/bin/bench simulate examples/case_a_outer.json -o out/case_a_outer.npz
+	$(VENV)/bin/bench serve --no-auth --host 127.0.0.1 --port 8000
 
 test: install
 	$(PY) -m pytest -q

@@ -184,15 +184,70 @@ def cmd_frequencies(args: argparse.Namespace) -> None:
 def cmd_migrate(args: argparse.Namespace) -> None:
     from sqlalchemy.exc import SQLAlchemyError
 
-    from app.core.config import get_settings
     from app.store.migrate import upgrade
 
-    url = args.database_url or get_settings().database_url
+    url = _database_url(args)
     try:
         upgrade(url)
     except SQLAlchemyError as exc:
         raise CliError(f"cannot migrate {url}: {exc.__class__.__name__}: {str(exc).splitlines()[0]}", EXIT_FAILED) from None
     print(f"database {url} is at the newest schema", file=sys.stderr)
+
+
+def _database_url(args) -> str:
+    from app.core.config import get_settings
+
+    return args.database_url or get_settings().database_url
+
+
+LOOPBACK = {"127.0.0.1", "localhost", "::1"}
+
+
+def cmd_serve(args: argparse.Namespace) -> None:
+    import subprocess
+
+    import uvicorn
+
+    from app.api.main import create_app
+    from app.store.migrate import upgrade
+
+    if args.no_auth and args.host not in LOOPBACK:
+        raise CliError(f"--no-auth serves anyone who can reach {args.host}: it is allowed on loopback only")
+    url = _database_url(args)
+    upgrade(url)
+    workers = None
+    if not args.no_workers:
+        workers = subprocess.Popen([sys.executable, "-m", "app.cli", "worker", "--concurrency", str(args.workers),
+                                    "--database-url", url])
+    try:
+        uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False), host=args.host, port=args.port,
+                    log_level="warning")
+    finally:
+        if workers is not None:
+            workers.terminate()
+            workers.wait(timeout=90)
+
+
+def cmd_worker(args: argparse.Namespace) -> None:
+    from app.jobs.worker import supervise
+    from app.store.migrate import upgrade
+
+    url = _database_url(args)
+    upgrade(url)
+    supervise(url, args.concurrency, args.max_jobs)
+
+
+def cmd_keys(args: argparse.Namespace) -> None:
+    from app.auth.keys import create_key
+    from app.store.db import make_engine, session_factory
+    from app.store.migrate import upgrade
+
+    url = _database_url(args)
+    upgrade(url)
+    key, secret = create_key(session_factory(make_engine(url)), args.name, args.admin)
+    print(secret)
+    print(f"key {key.id} for {args.name!r}{' (admin)' if args.admin else ''}: keep the secret above, "
+          f"it is not stored", file=sys.stderr)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -235,6 +290,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--contact-angle-deg", type=float, help="override the contact angle, degrees")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_frequencies)
+
+    p = sub.add_parser("serve", help="the whole service: HTTP API and worker processes")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
+    p.add_argument("--no-workers", action="store_true", help="the API only (workers run elsewhere)")
+    p.add_argument("--no-auth", action="store_true", help="no API keys: one local user, loopback only")
+    p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
+    p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("worker", help="worker processes only, for a machine that joins a shared database")
+    p.add_argument("--concurrency", type=int, default=os.cpu_count() or 1, help="processes (default: cores)")
+    p.add_argument("--max-jobs", type=int, default=50, help="jobs per process before it is replaced")
+    p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
+    p.set_defaults(func=cmd_worker)
+
+    p = sub.add_parser("keys", help="API keys")
+    keys = p.add_subparsers(dest="keys_command", required=True)
+    k = keys.add_parser("create", help="create a key; prints its secret once")
+    k.add_argument("name")
+    k.add_argument("--admin", action="store_true", help="may cancel any job")
+    k.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
+    k.set_defaults(func=cmd_keys)
 
     p = sub.add_parser("migrate", help="bring the result database to the newest schema")
     p.add_argument("--database-url", help="SQLAlchemy URL (default: BENCH_DATABASE_URL or sqlite:///var/bench.db)")

@@ -183,6 +183,17 @@ def fail(factory: sessionmaker[Session], job_id: str, worker_id: str, error: str
         return _finish(session, job_id, worker_id, "failed", error)
 
 
+def release(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
+    """Hand a running job back to the queue (the worker is shutting down); the attempt does not count."""
+    with transaction(factory) as session:
+        return session.scalar(
+            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+            .values(status="queued", worker_id=None, lease_expires_at=None, progress=0.0,
+                    attempts=Job.attempts - 1)
+            .returning(Job.id)
+        ) is not None
+
+
 def mark_cancelled(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
     """The worker stopped a job whose cancellation was requested."""
     with transaction(factory) as session:

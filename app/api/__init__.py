@@ -1,0 +1,1 @@
+"""The HTTP service (FastAPI): thin routes over the queue and store functions."""

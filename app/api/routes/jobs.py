@@ -1,0 +1,176 @@
+"""/v1/jobs: submit, inspect, list, cancel, and download results."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+
+import numpy as np
+from fastapi import APIRouter, Depends, Header, Query, Request, Response
+from pydantic import ValidationError
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.api.deps import Caller, get_caller, get_factory
+from app.api.problems import Problem, validation_errors
+from app.api.schemas import JobPage, JobRequest, JobView
+from app.core.config import get_settings
+from app.jobs import queue
+from app.scenario.models import Scenario
+from app.store.models import Artefact, Job, Result
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+Factory = sessionmaker[Session]
+
+
+def _job(factory: Factory, job_id: str) -> Job:
+    try:
+        return queue.get(factory, job_id)
+    except queue.NotFound:
+        raise Problem(404, f"no job {job_id}") from None
+
+
+@router.post("", status_code=202, response_model=JobView, summary="Submit a scenario")
+async def submit_job(request: Request, response: Response, factory: Factory = Depends(get_factory),
+                     caller: Caller = Depends(get_caller),
+                     idempotency_key: str | None = Header(None, max_length=200)) -> JobView:
+    settings = get_settings()
+    body = await request.body()
+    if len(body) > settings.max_request_bytes:
+        raise Problem(413, f"the request has {len(body)} bytes; the limit is {settings.max_request_bytes}")
+    try:
+        payload = JobRequest.model_validate_json(body or b"{}")
+    except ValidationError as exc:
+        errors = validation_errors(exc)
+        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    try:
+        scenario = Scenario.model_validate(payload.scenario)
+    except ValidationError as exc:
+        errors = validation_errors(exc, ("scenario",))
+        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    with factory() as session:
+        queued = session.scalar(select(func.count()).select_from(Job).where(
+            Job.owner_id == caller.id, Job.status.in_(("queued", "running"))))
+    if queued >= settings.max_queued_per_key:
+        raise Problem(429, f"{queued} jobs of this key are queued or running (limit {settings.max_queued_per_key})",
+                      headers={"Retry-After": "10"})
+    try:
+        job, _ = queue.submit(factory, scenario, priority=payload.priority, tags=payload.tags, owner_id=caller.id,
+                              idempotency_key=idempotency_key, max_attempts=settings.max_attempts)
+    except queue.IdempotencyConflict as exc:
+        raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
+    response.headers["Location"] = f"/v1/jobs/{job.id}"
+    return JobView.of(job)
+
+
+@router.get("/{job_id}", response_model=JobView, summary="Status, progress and links of a job")
+def get_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
+    return JobView.of(_job(factory, job_id))
+
+
+def _cursor(job: Job) -> str:
+    return base64.urlsafe_b64encode(f"{job.created_at.isoformat()}|{job.id}".encode()).decode()
+
+
+@router.get("", response_model=JobPage, summary="A page of jobs, newest first")
+def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+              status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
+              tag: str | None = None, limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
+    query = select(Job).order_by(Job.created_at.desc(), Job.id.desc())
+    if status:
+        query = query.where(Job.status == status)
+    if tag:
+        query = query.where(Job.tags.contains(json.dumps(tag)))
+    if cursor:
+        try:
+            created, last_id = base64.urlsafe_b64decode(cursor.encode()).decode().split("|")
+            from datetime import datetime
+
+            created_at = datetime.fromisoformat(created)
+        except (ValueError, UnicodeDecodeError):
+            raise Problem(422, "cursor: not a cursor this API returned", [{"field": "cursor", "message": "invalid"}]) from None
+        query = query.where((Job.created_at < created_at) | ((Job.created_at == created_at) & (Job.id < last_id)))
+    with factory() as session:
+        jobs = list(session.scalars(query.limit(limit + 1)))
+    more = len(jobs) > limit
+    jobs = jobs[:limit]
+    return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=_cursor(jobs[-1]) if more else None)
+
+
+@router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job")
+def cancel_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
+    job = _job(factory, job_id)
+    if not caller.admin and job.owner_id != caller.id:
+        raise Problem(403, "only the job's owner or an admin may cancel it")
+    return JobView.of(queue.cancel(factory, job_id))
+
+
+def _result(factory: Factory, job_id: str) -> Result:
+    job = _job(factory, job_id)
+    if job.status != "succeeded":
+        raise Problem(409, f"job {job_id} is {job.status}; results exist once it has succeeded")
+    with factory() as session:
+        return session.get(Result, job_id)
+
+
+@router.get("/{job_id}/result", summary="Summary: provenance, characteristic frequencies, metrics, diagnosis")
+def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> dict:
+    return json.loads(_result(factory, job_id).summary)
+
+
+@router.get("/{job_id}/signals", summary="The signals as NPZ, CSV or MAT, optionally a channel selection",
+            responses={200: {"content": {"application/octet-stream": {}, "text/csv": {}}}})
+def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+                format: str = Query("npz", pattern="^(npz|csv|mat)$"), channels: str | None = None) -> Response:
+    result = _result(factory, job_id)
+    with np.load(io.BytesIO(result.signals), allow_pickle=False) as stored:
+        available = [k for k in stored.files if k not in ("scenario", "metadata")]
+        wanted = available if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
+        missing = [c for c in wanted if c not in available]
+        if missing:
+            raise Problem(422, f"channels: unknown {', '.join(missing)}; available: {', '.join(available)}",
+                          [{"field": "channels", "message": f"unknown {', '.join(missing)}"}])
+        data = {c: stored[c] for c in wanted}
+        extras = {k: stored[k] for k in ("scenario", "metadata")}
+    buffer = io.BytesIO()
+    if format == "npz":
+        np.savez_compressed(buffer, **data, **extras)
+        media = "application/octet-stream"
+    elif format == "csv":
+        np.savetxt(buffer, np.column_stack(list(data.values())), delimiter=",", header=",".join(data), comments="",
+                   fmt="%.9g")
+        media = "text/csv"
+    else:
+        from scipy.io import savemat
+
+        savemat(buffer, {k: v.astype(float) for k, v in data.items()})
+        media = "application/octet-stream"
+    return Response(buffer.getvalue(), media_type=media,
+                    headers={"Content-Disposition": f'attachment; filename="{job_id}.{format}"'})
+
+
+def _artefact(factory: Factory, job_id: str, name: str, if_none_match: str | None) -> Response:
+    _result(factory, job_id)
+    with factory() as session:
+        artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == name))
+    if artefact is None:
+        raise Problem(404, f"job {job_id} has no {name}")
+    etag = f'"{artefact.etag}"'
+    if if_none_match and etag in [t.strip() for t in if_none_match.split(",")]:
+        return Response(status_code=304, headers={"ETag": etag})
+    return Response(artefact.content, media_type=artefact.media_type,
+                    headers={"ETag": etag, "Cache-Control": "private, max-age=3600"})
+
+
+@router.get("/{job_id}/report.pdf", summary="The PDF report", responses={200: {"content": {"application/pdf": {}}}})
+def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+               if_none_match: str | None = Header(None)) -> Response:
+    return _artefact(factory, job_id, "report.pdf", if_none_match)
+
+
+@router.get("/{job_id}/figures/{name}.png", summary="A report figure",
+            responses={200: {"content": {"image/png": {}}}})
+def get_figure(job_id: str, name: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+               if_none_match: str | None = Header(None)) -> Response:
+    return _artefact(factory, job_id, f"{name}.png", if_none_match)

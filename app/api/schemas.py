@@ -1,0 +1,50 @@
+"""Request and response bodies of the API."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.store.models import Job
+
+
+class JobRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    scenario: dict = Field(default_factory=dict, description="the scenario (interfaces.md section 1)")
+    priority: int = Field(0, ge=-100, le=100, description="higher runs first")
+    tags: list[str] = Field(default_factory=list, max_length=20, description="free labels to filter by")
+
+
+class JobView(BaseModel):
+    id: str
+    status: str
+    progress: float
+    attempts: int
+    max_attempts: int
+    priority: int
+    tags: list[str]
+    error: str | None
+    scenario_hash: str
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    links: dict[str, str]
+
+    @classmethod
+    def of(cls, job: Job) -> JobView:
+        base = f"/v1/jobs/{job.id}"
+        links = {"self": base, "cancel": f"{base}/cancel"}
+        if job.status == "succeeded":
+            links.update(result=f"{base}/result", signals=f"{base}/signals?format=npz", report=f"{base}/report.pdf")
+        return cls(id=job.id, status=job.status, progress=job.progress, attempts=job.attempts,
+                   max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
+                   scenario_hash=job.scenario_hash, created_at=job.created_at, started_at=job.started_at,
+                   finished_at=job.finished_at, links=links)
+
+
+class JobPage(BaseModel):
+    jobs: list[JobView]
+    next_cursor: str | None

@@ -1,0 +1,70 @@
+"""What a worker does with one job: simulate, analyse, render; returns what to store."""
+
+from __future__ import annotations
+
+import io
+import json
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from app.jobs.queue import ArtefactData
+
+# Channels the analysis prefers, in order (the housing accelerometer first).
+ANALYSIS_CHANNELS = ("acc_sensor", "acc_pedestal_y", "acc_y", "acc_x")
+
+
+@dataclass
+class JobOutput:
+    summary: dict
+    signals: bytes
+    sample_rate: float
+    engine_version: str
+    artefacts: list[ArtefactData]
+
+
+def pack_signals(channels: dict[str, np.ndarray], scenario: dict, info: dict) -> bytes:
+    """Compressed NPZ: float32 channels (time in float64), the scenario and provenance as JSON."""
+    arrays = {name: (values if name == "time" else values.astype(np.float32)) for name, values in channels.items()}
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays, scenario=np.array(json.dumps(scenario)), metadata=np.array(json.dumps(info)))
+    return buffer.getvalue()
+
+
+def run_scenario(scenario: dict, progress: Callable[[float], bool | None]) -> JobOutput:
+    """Simulate (``progress`` may stop it), analyse the best vibration channel, render the report.
+
+    Raises the engine's errors (SimulationCancelled included) for the worker to record.
+    """
+    from app.analysis import AnalysisError, analyze_result
+    from app.engine import simulate
+    from app.engine.frequencies import fault_frequencies
+    from app.reports import report_for_simulation, write_pdf, write_pngs
+
+    result = simulate(scenario, progress=progress)
+    b = result.scenario["bearing"]
+    summary = {"provenance": result.info(),
+               "characteristic_frequencies": fault_frequencies(
+                   b["n_balls"], b["ball_diameter"], b["pitch_diameter"],
+                   result.scenario["operation"]["speed_hz"], b["contact_angle_deg"]).as_dict()}
+    artefacts = []
+    channel = next((c for c in ANALYSIS_CHANNELS if c in result.channels), None)
+    if channel is not None:
+        try:
+            analysis = analyze_result(result, channel)
+        except AnalysisError as exc:
+            summary["analysis_error"] = str(exc)
+        else:
+            summary["analysis"] = {"channel": channel, **analysis.summary()}
+            report = report_for_simulation(result, channel, analysis=analysis)
+            with tempfile.TemporaryDirectory() as folder:
+                pdf = Path(folder) / "report.pdf"
+                write_pdf(report, pdf)
+                artefacts.append(ArtefactData("report.pdf", "application/pdf", pdf.read_bytes()))
+                for png in write_pngs(report, Path(folder) / "figures"):
+                    artefacts.append(ArtefactData(f"{png.stem}.png", "image/png", png.read_bytes()))
+    return JobOutput(summary=summary, signals=pack_signals(result.channels, result.scenario, result.info()),
+                     sample_rate=result.sample_rate, engine_version=result.engine_version, artefacts=artefacts)

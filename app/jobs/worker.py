@@ -1,0 +1,114 @@
+"""Worker processes: claim a job, run it, store the outcome; a supervisor keeps N of them alive.
+
+``bench worker --concurrency N`` runs the supervisor.  Each worker process takes jobs one at a time,
+renews its lease while the simulation reports progress, stops when the job is cancelled, and exits
+after ``max_jobs`` jobs to be replaced (numba and matplotlib caches never grow without bound).  On
+SIGTERM a worker stops its simulation between chunks and hands the job back to the queue.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import signal
+import socket
+import time
+import traceback
+import uuid
+
+from app.core.config import Settings, get_settings
+from app.jobs import queue
+
+log = logging.getLogger("bench.worker")
+HEARTBEAT_SECONDS = 1.0
+IDLE_SLEEP = 0.2
+
+
+def worker_identity() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
+
+
+def run_one(factory, job, worker_id: str, settings: Settings, stopping) -> str:
+    """Run a claimed job to its end; returns the final status."""
+    from app.engine import SimulationCancelled
+    from app.jobs.execute import run_scenario
+
+    last = [0.0]
+
+    def progress(fraction: float):
+        if stopping():
+            return False
+        now = time.monotonic()
+        if now - last[0] >= HEARTBEAT_SECONDS:
+            last[0] = now
+            if not queue.heartbeat(factory, job.id, worker_id, 0.9 * fraction, settings.lease_seconds):
+                return False
+        return None
+
+    import json
+
+    try:
+        output = run_scenario(json.loads(job.scenario), progress)
+    except SimulationCancelled:
+        if stopping():
+            queue.release(factory, job.id, worker_id)
+            return "queued"
+        queue.mark_cancelled(factory, job.id, worker_id)
+        return "cancelled"
+    except Exception as exc:  # the job fails, the worker lives on
+        log.warning("job %s failed: %s", job.id, exc)
+        queue.fail(factory, job.id, worker_id, f"{exc.__class__.__name__}: {exc}")
+        log.debug("%s", traceback.format_exc())
+        return "failed"
+    stored = queue.complete(factory, job.id, worker_id, summary=output.summary, signals=output.signals,
+                            sample_rate=output.sample_rate, engine_version=output.engine_version,
+                            artefacts=output.artefacts)
+    return "succeeded" if stored else "lost"
+
+
+def worker_main(database_url: str, max_jobs: int, worker_id: str | None = None) -> None:
+    """One worker process: claim and run until ``max_jobs`` are done or SIGTERM."""
+    from app.store.db import make_engine, session_factory
+
+    settings = get_settings()
+    factory = session_factory(make_engine(database_url))
+    worker_id = worker_id or worker_identity()
+    stop = {"flag": False}
+    signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
+    signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
+    done = 0
+    while not stop["flag"] and done < max_jobs:
+        queue.rescue_expired(factory)
+        job = queue.claim(factory, worker_id, settings.lease_seconds)
+        if job is None:
+            time.sleep(IDLE_SLEEP)
+            continue
+        status = run_one(factory, job, worker_id, settings, lambda: stop["flag"])
+        log.info("job %s %s", job.id, status)
+        done += 1
+
+
+def supervise(database_url: str, concurrency: int, max_jobs: int = 50) -> None:
+    """Keep ``concurrency`` worker processes running until SIGTERM/SIGINT; replace any that exits."""
+    context = multiprocessing.get_context("spawn")
+    stopping = {"flag": False}
+
+    def stop(*_):
+        stopping["flag"] = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    procs: list[multiprocessing.Process] = []
+    while not stopping["flag"]:
+        procs = [p for p in procs if p.is_alive()]
+        while len(procs) < concurrency and not stopping["flag"]:
+            p = context.Process(target=worker_main, args=(database_url, max_jobs), daemon=False)
+            p.start()
+            procs.append(p)
+        time.sleep(0.2)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()  # SIGTERM: the worker hands its job back
+    for p in procs:
+        p.join(timeout=60)
