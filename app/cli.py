@@ -250,6 +250,51 @@ def cmd_keys(args: argparse.Namespace) -> None:
           f"it is not stored", file=sys.stderr)
 
 
+def cmd_submit(args: argparse.Namespace) -> None:
+    import time
+
+    import httpx
+    from tqdm import tqdm
+
+    scenario = _read_scenario(args.scenario)
+    key = args.key or os.environ.get("BENCH_API_KEY")
+    headers = {"Authorization": f"Bearer {key}"} if key else {}
+    if args.idempotency_key:
+        headers["Idempotency-Key"] = args.idempotency_key
+    body = {"scenario": scenario.model_dump(mode="json"), "priority": args.priority, "tags": args.tag or []}
+    try:
+        with httpx.Client(base_url=args.server, headers=headers, timeout=60) as client:
+            response = client.post("/v1/jobs", json=body)
+            if response.status_code != 202:
+                problem = response.json() if response.headers.get("content-type", "").endswith("json") else {}
+                raise CliError(f"{response.status_code}: {problem.get('detail', response.text[:200])}",
+                               EXIT_BAD_INPUT if response.status_code in (401, 403, 413, 422) else EXIT_FAILED)
+            job = response.json()
+            print(job["id"])
+            if not (args.wait or args.report or args.output):
+                return
+            bar = tqdm(total=100, unit="%", desc=job["id"][:8], disable=args.quiet, file=sys.stderr,
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
+            while job["status"] in ("queued", "running"):
+                time.sleep(0.5)
+                job = client.get(f"/v1/jobs/{job['id']}").json()
+                bar.update(round(100 * job["progress"]) - bar.n)
+                bar.set_postfix_str(job["status"])
+            bar.close()
+            if job["status"] != "succeeded":
+                raise CliError(f"job {job['id']} {job['status']}: {job.get('error') or ''}".strip(), EXIT_FAILED)
+            downloads = [(args.output, f"/v1/jobs/{job['id']}/signals?format=npz"),
+                         (args.report, f"/v1/jobs/{job['id']}/report.pdf")]
+            for path, route in downloads:
+                if path:
+                    got = client.get(route)
+                    if got.status_code != 200:
+                        raise CliError(f"{route}: {got.status_code} {got.json().get('detail', '')}", EXIT_FAILED)
+                    _write_atomically(Path(path), lambda tmp, data=got.content: Path(tmp).write_bytes(data))
+    except httpx.HTTPError as exc:
+        raise CliError(f"cannot reach {args.server}: {exc}", EXIT_FAILED) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench", description="Virtual bearing test bench.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -305,6 +350,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-jobs", type=int, default=50, help="jobs per process before it is replaced")
     p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
     p.set_defaults(func=cmd_worker)
+
+    p = sub.add_parser("submit", help="submit a scenario to a server (and wait, download)")
+    p.add_argument("scenario", help="scenario JSON file, or - for standard input")
+    p.add_argument("--server", default="http://127.0.0.1:8000", help="base URL (default http://127.0.0.1:8000)")
+    p.add_argument("--key", help="API key (default: BENCH_API_KEY)")
+    p.add_argument("--priority", type=int, default=0)
+    p.add_argument("--tag", action="append", help="a tag (repeatable)")
+    p.add_argument("--idempotency-key", help="makes a retried submission return the same job")
+    p.add_argument("--wait", action="store_true", help="wait for the job, with a progress bar")
+    p.add_argument("-o", "--output", help="download the signals (NPZ) here (implies --wait)")
+    p.add_argument("--report", help="download the PDF report here (implies --wait)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_submit)
 
     p = sub.add_parser("keys", help="API keys")
     keys = p.add_subparsers(dest="keys_command", required=True)

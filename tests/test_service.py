@@ -30,29 +30,36 @@ def create_key(url: str, name: str, admin: bool = False) -> str:
     return subprocess.run(args, capture_output=True, text=True, check=True).stdout.strip()
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("service")
-    url = f"sqlite:///{folder / 'bench.db'}"
-    keys = {"alice": create_key(url, "alice"), "bob": create_key(url, "bob")}
+def start_server(url: str, *options: str) -> tuple[subprocess.Popen, str]:
+    """``bench serve`` on a free loopback port, with a 3 s lease; returns (process, base URL)."""
     port = free_port()
     env = {**os.environ, "BENCH_LEASE_SECONDS": "3"}
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--workers", "2",
-                             "--database-url", url], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--database-url", url,
+                             *options], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             start_new_session=True)
     base = f"http://127.0.0.1:{port}"
-    for _ in range(100):
+    for _ in range(150):
         try:
             if httpx.get(f"{base}/healthz", timeout=1).status_code == 200:
-                break
+                return proc, base
         except httpx.TransportError:
             time.sleep(0.2)
-    else:
-        proc.kill()
-        pytest.fail(f"the server did not start: {proc.stdout.read().decode()[-2000:]}")
-    yield {"base": base, "keys": keys, "url": url, "proc": proc}
+    proc.kill()
+    pytest.fail(f"the server did not start: {proc.stdout.read().decode()[-2000:]}")
+
+
+def stop_server(proc: subprocess.Popen) -> None:
     os.killpg(proc.pid, signal.SIGTERM)
-    proc.wait(timeout=60)
+    proc.wait(timeout=90)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    url = f"sqlite:///{tmp_path_factory.mktemp('service') / 'bench.db'}"
+    keys = {"alice": create_key(url, "alice"), "bob": create_key(url, "bob")}
+    proc, base = start_server(url, "--workers", "2")
+    yield {"base": base, "keys": keys, "url": url, "proc": proc}
+    stop_server(proc)
 
 
 def client(server, who="alice") -> httpx.Client:
@@ -168,3 +175,72 @@ def test_a_worker_killed_mid_job_loses_nothing(server):
 
         with factory() as session:
             assert session.scalar(select(func.count()).select_from(Result).where(Result.job_id == job["id"])) == 1
+
+
+def test_bench_submit_waits_and_downloads(server, tmp_path):
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(CASE_A))
+    env = {**os.environ, "BENCH_API_KEY": server["keys"]["alice"]}
+    done = subprocess.run([sys.executable, "-m", "app.cli", "submit", str(path), "--server", server["base"],
+                           "-o", str(tmp_path / "s.npz"), "--report", str(tmp_path / "r.pdf")],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert len(done.stdout.strip()) == 32 and "100%" in done.stderr
+    with np.load(tmp_path / "s.npz") as stored:
+        assert stored["acc_x"].size == 20000
+    assert (tmp_path / "r.pdf").read_bytes().startswith(b"%PDF")
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"bearing": {"n_balls": 2}}))
+    refused = subprocess.run([sys.executable, "-m", "app.cli", "submit", str(bad), "--server", server["base"]],
+                             capture_output=True, text=True, env=env, timeout=60)
+    assert refused.returncode == 2 and "bearing.n_balls" in refused.stderr
+
+
+def test_a_failing_simulation_fails_its_job_and_the_worker_lives_on(server):
+    diverging = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.5, "internal_step": 1e-5},
+                 "bearing": {"resonator": {"mass": 1, "damping": 9424.8, "stiffness": 8.8826e11}}}
+    with client(server) as c:
+        job = c.post("/v1/jobs", json={"scenario": diverging}).json()
+        failed = wait_for(c, job["id"])
+        assert failed["status"] == "failed" and "diverged at t =" in failed["error"]
+        assert c.get(f"/v1/jobs/{job['id']}/result").status_code == 409
+        follow = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
+        assert wait_for(c, follow["id"])["status"] == "succeeded"
+
+
+def test_two_hundred_concurrent_submissions_from_twenty_clients(server):
+    from concurrent.futures import ThreadPoolExecutor
+
+    tiny = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01, "sample_rate": 10000},
+            "outputs": ["acc_x"]}
+
+    def submit_ten(i):
+        with client(server) as c:
+            return [c.post("/v1/jobs", json={"scenario": tiny, "tags": [f"burst-{i}"]}) for _ in range(10)]
+
+    with ThreadPoolExecutor(20) as pool:
+        responses = [r for batch in pool.map(submit_ten, range(20)) for r in batch]
+    assert [r.status_code for r in responses].count(202) == 200
+    assert all("locked" not in r.text for r in responses)
+    ids = {r.json()["id"] for r in responses}
+    assert len(ids) == 200
+    with client(server) as c:
+        for job_id in ids:
+            assert wait_for(c, job_id, timeout=300)["status"] == "succeeded"
+
+
+def test_jobs_queued_before_a_restart_all_complete(tmp_path):
+    url = f"sqlite:///{tmp_path / 'restart.db'}"
+    key = create_key(url, "carol")
+    proc, base = start_server(url, "--no-workers")
+    with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c:
+        ids = [c.post("/v1/jobs", json={"scenario": CASE_A}).json()["id"] for _ in range(4)]
+        assert {c.get(f"/v1/jobs/{i}").json()["status"] for i in ids} == {"queued"}
+    stop_server(proc)
+    proc, base = start_server(url, "--workers", "2")
+    try:
+        with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c:
+            for job_id in ids:
+                assert wait_for(c, job_id)["status"] == "succeeded"
+    finally:
+        stop_server(proc)
