@@ -22,7 +22,7 @@ from app.jobs import queue
 
 log = logging.getLogger("bench.worker")
 HEARTBEAT_SECONDS = 1.0
-IDLE_SLEEP = 0.2
+IDLE_SLEEP = 0.05  # s between claims on an empty queue: the latency floor of a job
 
 
 def worker_identity() -> str:
