@@ -244,3 +244,58 @@ def test_jobs_queued_before_a_restart_all_complete(tmp_path):
                 assert wait_for(c, job_id)["status"] == "succeeded"
     finally:
         stop_server(proc)
+
+
+def test_list_filters_by_defect_and_bearing(server):
+    with client(server) as c:
+        ball = c.post("/v1/jobs", json={"scenario": {**CASE_A, "defects": [{"location": "ball"}],
+                                                     "bearing": {"designation": "6205"}}}).json()
+        healthy = c.post("/v1/jobs", json={"scenario": {**CASE_A, "defects": []}}).json()
+        by_ball = [j["id"] for j in c.get("/v1/jobs", params={"defect": "ball", "limit": 500}).json()["jobs"]]
+        by_bearing = [j["id"] for j in c.get("/v1/jobs", params={"bearing": "6205-2RS", "limit": 500}).json()["jobs"]]
+        by_none = [j["id"] for j in c.get("/v1/jobs", params={"defect": "none", "limit": 500}).json()["jobs"]]
+        assert ball["id"] in by_ball and ball["id"] in by_bearing and healthy["id"] not in by_ball
+        assert healthy["id"] in by_none and ball["id"] not in by_none
+        c.post("/v1/jobs", json={"scenario": CASE_A})
+        page = c.get("/v1/jobs", params={"limit": 2}).json()
+        assert page["next_cursor"] is not None
+        following = c.get("/v1/jobs", params={"limit": 2, "cursor": page["next_cursor"]}).json()
+        assert len(page["jobs"]) == 2 and not {j["id"] for j in page["jobs"]} & {j["id"] for j in following["jobs"]}
+
+
+def test_sigterm_hands_the_job_back_and_too_many_queued_jobs_are_refused(tmp_path):
+    url = f"sqlite:///{tmp_path / 'limits.db'}"
+    key = create_key(url, "dave")
+    os.environ["BENCH_MAX_QUEUED_PER_KEY"] = "3"
+    try:
+        proc, base = start_server(url, "--workers", "1")
+    finally:
+        del os.environ["BENCH_MAX_QUEUED_PER_KEY"]
+    from app.store.db import make_engine, session_factory
+    from app.store.models import Job
+
+    factory = session_factory(make_engine(url))
+    try:
+        with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c:
+            slow = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 6, "sample_rate": 10000}}
+            job = c.post("/v1/jobs", json={"scenario": slow}).json()
+            for _ in range(2):
+                assert c.post("/v1/jobs", json={"scenario": CASE_A}).status_code == 202
+            refused = c.post("/v1/jobs", json={"scenario": CASE_A})
+            assert refused.status_code == 429 and "Retry-After" in refused.headers
+            wait_for(c, job["id"], statuses=("running",), timeout=60)
+            with factory() as session:
+                worker = session.get(Job, job["id"]).worker_id
+            os.kill(int(worker.split(":")[1]), signal.SIGTERM)
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                with factory() as session:
+                    now = session.get(Job, job["id"])
+                    if now.worker_id != worker:
+                        break
+                time.sleep(0.05)
+            done = wait_for(c, job["id"], timeout=180)
+            # Handed back, not failed: the replacement worker's run is the only attempt counted.
+            assert done["status"] == "succeeded" and done["attempts"] == 1
+    finally:
+        stop_server(proc)

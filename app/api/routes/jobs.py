@@ -76,8 +76,25 @@ def _cursor(job: Job) -> str:
 @router.get("", response_model=JobPage, summary="A page of jobs, newest first")
 def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
-              tag: str | None = None, limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
+              tag: str | None = None,
+              defect: str | None = Query(None, pattern="^(outer|inner|ball|none)$",
+                                         description="defect location, or none for healthy bearings"),
+              bearing: str | None = Query(None, max_length=50, description="catalog designation"),
+              limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
     query = select(Job).order_by(Job.created_at.desc(), Job.id.desc())
+    # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
+    if defect == "none":
+        query = query.where(Job.scenario.contains('"defects":[]'))
+    elif defect:
+        query = query.where(Job.scenario.contains(f'"location":"{defect}"'))
+    if bearing:
+        from app.scenario.catalog import lookup_bearing
+
+        try:
+            designation = lookup_bearing(bearing).designation
+        except KeyError as exc:
+            raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
+        query = query.where(Job.scenario.contains(f'"designation":"{designation}"'))
     if status:
         query = query.where(Job.status == status)
     if tag:
