@@ -96,14 +96,14 @@ def test_expired_leases_are_rescued_until_the_attempts_run_out(database):
 def test_heartbeat_renews_the_lease_and_reports_cancellation(database):
     _, factory = database
     job, _ = queue.submit(factory, SCENARIO)
-    queue.claim(factory, "w", lease_seconds=0.2)
-    for _ in range(3):
-        time.sleep(0.1)
-        assert queue.heartbeat(factory, job.id, "w", 0.3, lease_seconds=0.2) is True
+    queue.claim(factory, "w", lease_seconds=1.0)
+    for _ in range(3):  # 1.5 s in all, longer than one lease: only the renewals keep it
+        time.sleep(0.5)
+        assert queue.heartbeat(factory, job.id, "w", 0.3, lease_seconds=1.0) is True
         assert queue.rescue_expired(factory) == (0, 0)
     assert queue.get(factory, job.id).progress == pytest.approx(0.3)
     queue.cancel(factory, job.id)
-    assert queue.heartbeat(factory, job.id, "w", 0.4, 0.2) is False  # stop
+    assert queue.heartbeat(factory, job.id, "w", 0.4, 1.0) is False  # stop
     assert queue.mark_cancelled(factory, job.id, "w")
     assert queue.get(factory, job.id).status == "cancelled"
 

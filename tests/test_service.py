@@ -150,7 +150,7 @@ def test_cancelling_a_running_job_stops_it_and_only_its_owner_may(server):
         started = time.monotonic()
         assert alice.post(f"/v1/jobs/{job['id']}/cancel").status_code == 200
         done = wait_for(alice, job["id"], timeout=10)
-        assert done["status"] == "cancelled" and time.monotonic() - started < 2.5
+        assert done["status"] == "cancelled" and time.monotonic() - started < 2.0
         follow = alice.post("/v1/jobs", json={"scenario": CASE_A}).json()
         assert wait_for(alice, follow["id"])["status"] == "succeeded"
 

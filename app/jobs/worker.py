@@ -8,11 +8,13 @@ SIGTERM a worker stops its simulation between chunks and hands the job back to t
 
 from __future__ import annotations
 
+import json
 import logging
 import multiprocessing
 import os
 import signal
 import socket
+import threading
 import time
 import traceback
 import uuid
@@ -30,37 +32,49 @@ def worker_identity() -> str:
 
 
 def run_one(factory, job, worker_id: str, settings: Settings, stopping) -> str:
-    """Run a claimed job to its end; returns the final status."""
+    """Run a claimed job to its end; returns the final status.
+
+    A heartbeat thread renews the lease every HEARTBEAT_SECONDS for the whole job, analysis and
+    report rendering included, and raises the stop flag when the job is cancelled or lost; the
+    simulation's progress callback reads that flag between chunks.
+    """
     from app.engine import SimulationCancelled
     from app.jobs.execute import run_scenario
 
-    last = [0.0]
+    state = {"progress": 0.0, "stop": False}
+    finished = threading.Event()
+
+    def beat():
+        while not finished.wait(HEARTBEAT_SECONDS):
+            if not queue.heartbeat(factory, job.id, worker_id, state["progress"], settings.lease_seconds):
+                state["stop"] = True
+                return
+
+    heart = threading.Thread(target=beat, name=f"heartbeat-{job.id[:8]}", daemon=True)
+    heart.start()
 
     def progress(fraction: float):
-        if stopping():
-            return False
-        now = time.monotonic()
-        if now - last[0] >= HEARTBEAT_SECONDS:
-            last[0] = now
-            if not queue.heartbeat(factory, job.id, worker_id, 0.9 * fraction, settings.lease_seconds):
-                return False
-        return None
-
-    import json
+        state["progress"] = 0.9 * fraction  # the rest is analysis and report
+        return False if (state["stop"] or stopping()) else None
 
     try:
         output = run_scenario(json.loads(job.scenario), progress)
     except SimulationCancelled:
+        finished.set()
         if stopping():
             queue.release(factory, job.id, worker_id)
             return "queued"
         queue.mark_cancelled(factory, job.id, worker_id)
         return "cancelled"
     except Exception as exc:  # the job fails, the worker lives on
+        finished.set()
         log.warning("job %s failed: %s", job.id, exc)
         queue.fail(factory, job.id, worker_id, f"{exc.__class__.__name__}: {exc}")
         log.debug("%s", traceback.format_exc())
         return "failed"
+    finally:
+        finished.set()
+        heart.join()
     stored = queue.complete(factory, job.id, worker_id, summary=output.summary, signals=output.signals,
                             sample_rate=output.sample_rate, engine_version=output.engine_version,
                             artefacts=output.artefacts)
