@@ -98,6 +98,17 @@ def test_a_new_users_path_from_submission_to_report(server, tmp_path):
         assert csv.headers["content-type"].startswith("text/csv")
         table = np.loadtxt(io.StringIO(csv.text), delimiter=",", skiprows=1)
         assert csv.text.splitlines()[0] == "time,acc_x" and table.shape == (20000, 2)
+        h5 = c.get(f"/v1/jobs/{job['id']}/signals", params={"format": "h5", "channels": "acc_x,omega"})
+        import h5py
+
+        with h5py.File(io.BytesIO(h5.content), "r") as stored:
+            assert set(stored) == {"time", "acc_x", "omega"} and stored["acc_x"].shape == (20000,)
+            assert json.loads(stored.attrs["scenario"])["name"] == CASE_A["name"]
+        from scipy.io import loadmat
+
+        mat = loadmat(io.BytesIO(c.get(f"/v1/jobs/{job['id']}/signals", params={"format": "mat"}).content))
+        assert mat["acc_x"].size == 20000
+        assert c.get(f"/v1/jobs/{job['id']}/signals", params={"channels": "nope"}).status_code == 422
         pdf = c.get(f"/v1/jobs/{job['id']}/report.pdf")
         assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
         etag = pdf.headers["ETag"]

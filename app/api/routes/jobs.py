@@ -136,10 +136,10 @@ def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
     return json.loads(_result(factory, job_id).summary)
 
 
-@router.get("/{job_id}/signals", summary="The signals as NPZ, CSV or MAT, optionally a channel selection",
+@router.get("/{job_id}/signals", summary="The signals as NPZ, CSV, HDF5 or MAT, optionally a channel selection",
             responses={200: {"content": {"application/octet-stream": {}, "text/csv": {}}}})
 def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
-                format: str = Query("npz", pattern="^(npz|csv|mat)$"), channels: str | None = None) -> Response:
+                format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
     result = _result(factory, job_id)
     with np.load(io.BytesIO(result.signals), allow_pickle=False) as stored:
         available = [k for k in stored.files if k not in ("scenario", "metadata")]
@@ -158,6 +158,15 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
         np.savetxt(buffer, np.column_stack(list(data.values())), delimiter=",", header=",".join(data), comments="",
                    fmt="%.9g")
         media = "text/csv"
+    elif format == "h5":
+        import h5py
+
+        with h5py.File(buffer, "w") as h5:
+            for name, values in data.items():
+                h5.create_dataset(name, data=values, compression="gzip")
+            for name, text in extras.items():
+                h5.attrs[name] = str(text)
+        media = "application/x-hdf5"
     else:
         from scipy.io import savemat
 
