@@ -213,19 +213,32 @@ def cmd_serve(args: argparse.Namespace) -> None:
 
     if args.no_auth and args.host not in LOOPBACK:
         raise CliError(f"--no-auth serves anyone who can reach {args.host}: it is allowed on loopback only")
+    import signal
+
     url = _database_url(args)
     upgrade(url)
     workers = None
     if not args.no_workers:
         workers = subprocess.Popen([sys.executable, "-m", "app.cli", "worker", "--concurrency", str(args.workers),
                                     "--database-url", url])
+
+    def stop(signum, _frame):
+        raise SystemExit(128 + signum)
+
+    # uvicorn restores the handlers it found and re-raises the signal after its own shutdown: with
+    # these in place that ends in the finally below instead of killing the process outright.
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     try:
         uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False), host=args.host, port=args.port,
                     log_level="warning")
     finally:
         if workers is not None:
-            workers.terminate()
-            workers.wait(timeout=90)
+            workers.terminate()  # the supervisor stops its workers; they hand their jobs back
+            try:
+                workers.wait(timeout=90)
+            except subprocess.TimeoutExpired:
+                workers.kill()
 
 
 def cmd_worker(args: argparse.Namespace) -> None:

@@ -310,3 +310,33 @@ def test_sigterm_hands_the_job_back_and_too_many_queued_jobs_are_refused(tmp_pat
             assert done["status"] == "succeeded" and done["attempts"] == 1
     finally:
         stop_server(proc)
+
+
+def test_bad_bodies_and_parameters_are_refused_precisely(server):
+    with client(server) as c:
+        assert c.post("/v1/jobs", content=b"{not json", headers={"content-type": "application/json"}).status_code == 400
+        assert c.post("/v1/jobs", content=b'{"scenario": {}}', headers={"content-type": "text/plain"}).status_code == 415
+        assert c.post("/v1/jobs", json={"scenario": {}, "priority": "5"}).status_code == 422
+        assert c.post("/v1/jobs", json={"scenario": {}, "tags": ["x" * 101]}).status_code == 422
+        tagged = c.post("/v1/jobs", json={"scenario": CASE_A, "tags": ["a_c"]}).json()
+        c.post("/v1/jobs", json={"scenario": CASE_A, "tags": ["abc"]})
+        found = [j["id"] for j in c.get("/v1/jobs", params={"tag": "a_c", "limit": 500}).json()["jobs"]]
+        assert found == [tagged["id"]]  # _ is no wildcard
+        assert c.get("/v1/jobs", params={"tag": "%", "limit": 500}).json()["jobs"] == []
+
+
+def test_stopping_serve_stops_its_workers(tmp_path):
+    url = f"sqlite:///{tmp_path / 'stop.db'}"
+    proc, base = start_server(url, "--workers", "2", "--no-auth")
+    time.sleep(2)  # the workers are up
+    group = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert len(group) >= 4  # serve, the supervisor, two workers (spawn may add a resource tracker)
+    proc.send_signal(signal.SIGTERM)  # the main process only, as a service manager would
+    proc.wait(timeout=60)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        alive = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        if not alive:
+            break
+        time.sleep(0.2)
+    assert not alive, f"left behind: {alive}"

@@ -12,7 +12,7 @@ from app.scenario.errors import field_path
 
 MEDIA_TYPE = "application/problem+json"
 TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
-          406: "Not acceptable", 409: "Conflict", 413: "Payload too large", 422: "Unprocessable content",
+          406: "Not acceptable", 409: "Conflict", 413: "Payload too large", 415: "Unsupported media type", 422: "Unprocessable content",
           429: "Too many requests", 500: "Internal server error", 503: "Service unavailable"}
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 from datetime import datetime
 
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 
 from app.store.models import Job
 
@@ -14,8 +16,9 @@ class JobRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     scenario: dict = Field(default_factory=dict, description="the scenario (interfaces.md section 1)")
-    priority: int = Field(0, ge=-100, le=100, description="higher runs first")
-    tags: list[str] = Field(default_factory=list, max_length=20, description="free labels to filter by")
+    priority: StrictInt = Field(0, ge=-100, le=100, description="higher runs first")
+    tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(
+        default_factory=list, max_length=20, description="free labels to filter by (at most 20, 100 characters each)")
 
 
 class JobView(BaseModel):

@@ -27,7 +27,7 @@ from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_cha
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
-ENGINE_VERSION = "0.2.0"
+ENGINE_VERSION = "0.3.0"
 
 # Largest internal step, s, and the step per radian of the stiffest mode.  With the defaults the
 # stiffest mode is the resonator against the pedestal (~16 kHz); omega_max h = 0.55 (about 11 RK4

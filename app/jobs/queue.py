@@ -81,6 +81,11 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
         return job, False
 
 
+def find_idempotent(factory: sessionmaker[Session], owner_id: str | None, idempotency_key: str) -> Job | None:
+    with factory() as session:
+        return session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
+
+
 def claim(factory: sessionmaker[Session], worker_id: str, lease_seconds: float) -> Job | None:
     """Atomically take the next queued job for ``worker_id``; None when the queue is empty."""
     now = utcnow()
@@ -120,6 +125,10 @@ def rescue_expired(factory: sessionmaker[Session]) -> tuple[int, int]:
     now = utcnow()
     expired = (Job.status == "running") & (Job.lease_expires_at < now)
     with transaction(factory) as session:
+        # A job whose cancellation was pending is cancelled, not re-run.
+        session.execute(update(Job).where(expired, Job.cancel_requested.is_(True))
+                        .values(status="cancelled", finished_at=now, worker_id=None,
+                                error="cancelled while running (its worker stopped answering)"))
         failed = session.execute(
             update(Job).where(expired, Job.attempts >= Job.max_attempts)
             .values(status="failed", finished_at=now, worker_id=None,
@@ -184,10 +193,16 @@ def fail(factory: sessionmaker[Session], job_id: str, worker_id: str, error: str
 
 
 def release(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
-    """Hand a running job back to the queue (the worker is shutting down); the attempt does not count."""
+    """Hand a running job back to the queue (the worker is shutting down); the attempt does not count.
+    A job whose cancellation is pending is cancelled instead."""
     with transaction(factory) as session:
+        held = (Job.id == job_id) & (Job.worker_id == worker_id) & (Job.status == "running")
+        if session.scalar(update(Job).where(held, Job.cancel_requested.is_(True))
+                          .values(status="cancelled", finished_at=utcnow(), error="cancelled while running")
+                          .returning(Job.id)):
+            return True
         return session.scalar(
-            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+            update(Job).where(held)
             .values(status="queued", worker_id=None, lease_expires_at=None, progress=0.0,
                     attempts=Job.attempts - 1)
             .returning(Job.id)
@@ -204,14 +219,13 @@ def cancel(factory: sessionmaker[Session], job_id: str) -> Job:
     """Cancel a queued job at once; ask the worker of a running one to stop.  Finished jobs are
     left as they are.  Raises :class:`NotFound`."""
     with transaction(factory) as session:
-        job = session.get(Job, job_id)
+        # Conditional updates: a job claimed or finished meanwhile is never overwritten.
+        session.execute(update(Job).where(Job.id == job_id, Job.status == "queued")
+                        .values(status="cancelled", finished_at=utcnow()))
+        session.execute(update(Job).where(Job.id == job_id, Job.status == "running").values(cancel_requested=True))
+        job = session.get(Job, job_id, populate_existing=True)
         if job is None:
             raise NotFound(job_id)
-        if job.status == "queued":
-            job.status, job.finished_at = "cancelled", utcnow()
-        elif job.status == "running":
-            job.cancel_requested = True
-        session.flush()
         return job
 
 

@@ -1,9 +1,9 @@
 """Worker processes: claim a job, run it, store the outcome; a supervisor keeps N of them alive.
 
 ``bench worker --concurrency N`` runs the supervisor.  Each worker process takes jobs one at a time,
-renews its lease while the simulation reports progress, stops when the job is cancelled, and exits
-after ``max_jobs`` jobs to be replaced (numba and matplotlib caches never grow without bound).  On
-SIGTERM a worker stops its simulation between chunks and hands the job back to the queue.
+renews its lease from a heartbeat thread for as long as a job runs, stops when the job is cancelled,
+and exits after ``max_jobs`` jobs to be replaced (so no per-process cache or leak grows without
+bound).  On SIGTERM a worker stops its simulation between chunks and hands the job back.
 """
 
 from __future__ import annotations
@@ -46,7 +46,12 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping) -> str:
 
     def beat():
         while not finished.wait(HEARTBEAT_SECONDS):
-            if not queue.heartbeat(factory, job.id, worker_id, state["progress"], settings.lease_seconds):
+            try:
+                alive = queue.heartbeat(factory, job.id, worker_id, state["progress"], settings.lease_seconds)
+            except Exception as exc:  # a database hiccup: try again at the next beat
+                log.warning("heartbeat of job %s failed: %s", job.id, exc)
+                continue
+            if not alive:
                 state["stop"] = True
                 return
 
@@ -88,17 +93,23 @@ def worker_main(database_url: str, max_jobs: int, worker_id: str | None = None) 
     settings = get_settings()
     factory = session_factory(make_engine(database_url))
     worker_id = worker_id or worker_identity()
+    parent = os.getppid()
     stop = {"flag": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
     signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
+
+    def stopping() -> bool:
+        # An orphan (the supervisor died) stops too, rather than run on unsupervised.
+        return stop["flag"] or os.getppid() != parent
+
     done = 0
-    while not stop["flag"] and done < max_jobs:
+    while not stopping() and done < max_jobs:
         queue.rescue_expired(factory)
         job = queue.claim(factory, worker_id, settings.lease_seconds)
         if job is None:
             time.sleep(IDLE_SLEEP)
             continue
-        status = run_one(factory, job, worker_id, settings, lambda: stop["flag"])
+        status = run_one(factory, job, worker_id, settings, stopping)
         log.info("job %s %s", job.id, status)
         done += 1
 
@@ -113,8 +124,9 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50) -> None:
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    parent = os.getppid()
     procs: list[multiprocessing.Process] = []
-    while not stopping["flag"]:
+    while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too
         procs = [p for p in procs if p.is_alive()]
         while len(procs) < concurrency and not stopping["flag"]:
             p = context.Process(target=worker_main, args=(database_url, max_jobs), daemon=False)
@@ -124,5 +136,8 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50) -> None:
     for p in procs:
         if p.is_alive():
             p.terminate()  # SIGTERM: the worker hands its job back
+    deadline = time.monotonic() + 60
     for p in procs:
-        p.join(timeout=60)
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()

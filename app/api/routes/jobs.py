@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
@@ -31,16 +32,29 @@ def _job(factory: Factory, job_id: str) -> Job:
         raise Problem(404, f"no job {job_id}") from None
 
 
+JSON_TYPES = ("application/json", "application/problem+json")
+
+
 @router.post("", status_code=202, response_model=JobView, summary="Submit a scenario")
 async def submit_job(request: Request, response: Response, factory: Factory = Depends(get_factory),
                      caller: Caller = Depends(get_caller),
                      idempotency_key: str | None = Header(None, max_length=200)) -> JobView:
     settings = get_settings()
+    declared = request.headers.get("content-length")
+    if declared and declared.isdigit() and int(declared) > settings.max_request_bytes:
+        raise Problem(413, f"the request has {declared} bytes; the limit is {settings.max_request_bytes}")
     body = await request.body()
     if len(body) > settings.max_request_bytes:
         raise Problem(413, f"the request has {len(body)} bytes; the limit is {settings.max_request_bytes}")
+    content_type = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+    if body and content_type not in JSON_TYPES:
+        raise Problem(415, f"the body must be application/json, not {content_type}")
     try:
-        payload = JobRequest.model_validate_json(body or b"{}")
+        raw = json.loads(body or b"{}")
+    except ValueError as exc:
+        raise Problem(400, f"body: not valid JSON ({exc})", [{"field": "body", "message": "not valid JSON"}]) from None
+    try:
+        payload = JobRequest.model_validate(raw)
     except ValidationError as exc:
         errors = validation_errors(exc)
         raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
@@ -49,19 +63,28 @@ async def submit_job(request: Request, response: Response, factory: Factory = De
     except ValidationError as exc:
         errors = validation_errors(exc, ("scenario",))
         raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
-    with factory() as session:
-        queued = session.scalar(select(func.count()).select_from(Job).where(
-            Job.owner_id == caller.id, Job.status.in_(("queued", "running"))))
-    if queued >= settings.max_queued_per_key:
-        raise Problem(429, f"{queued} jobs of this key are queued or running (limit {settings.max_queued_per_key})",
-                      headers={"Retry-After": "10"})
+    # The database calls block (SQLite's lock may be held): off the event loop.
+    job = await run_in_threadpool(_submit, factory, caller, scenario, payload, idempotency_key, settings)
+    response.headers["Location"] = f"/v1/jobs/{job.id}"
+    return JobView.of(job)
+
+
+def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRequest,
+            idempotency_key: str | None, settings) -> Job:
+    replay = idempotency_key is not None and queue.find_idempotent(factory, caller.id, idempotency_key) is not None
+    if not replay:  # a retried submission is answered even at the limit
+        with factory() as session:
+            queued = session.scalar(select(func.count()).select_from(Job).where(
+                Job.owner_id == caller.id, Job.status.in_(("queued", "running"))))
+        if queued >= settings.max_queued_per_key:
+            raise Problem(429, f"{queued} jobs of this key are queued or running (limit "
+                               f"{settings.max_queued_per_key})", headers={"Retry-After": "10"})
     try:
         job, _ = queue.submit(factory, scenario, priority=payload.priority, tags=payload.tags, owner_id=caller.id,
                               idempotency_key=idempotency_key, max_attempts=settings.max_attempts)
     except queue.IdempotencyConflict as exc:
         raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
-    response.headers["Location"] = f"/v1/jobs/{job.id}"
-    return JobView.of(job)
+    return job
 
 
 @router.get("/{job_id}", response_model=JobView, summary="Status, progress and links of a job")
@@ -98,7 +121,7 @@ def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(
     if status:
         query = query.where(Job.status == status)
     if tag:
-        query = query.where(Job.tags.contains(json.dumps(tag)))
+        query = query.where(Job.tags.contains(json.dumps(tag), autoescape=True))
     if cursor:
         try:
             created, last_id = base64.urlsafe_b64decode(cursor.encode()).decode().split("|")
