@@ -1,4 +1,5 @@
-"""The job queue on a real SQLite file: claims, leases, rescue, idempotency, completion."""
+"""The job queue on a real SQLite file and a real PostgreSQL database: claims, leases, rescue,
+idempotency, completion."""
 
 import multiprocessing
 import time
@@ -11,21 +12,22 @@ from app.scenario import load_scenario
 from app.store.db import make_engine, session_factory
 from app.store.migrate import downgrade, upgrade
 from app.store.models import Artefact, Base, Job, Result
+from tests.databases import database_url  # noqa: F401  (the SQLite / PostgreSQL fixture)
 
 SCENARIO = load_scenario({"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01}})
 
 
 @pytest.fixture
-def database(tmp_path):
-    url = f"sqlite:///{tmp_path / 'bench.db'}"
+def database(database_url):
+    url = database_url
     upgrade(url)
     engine = make_engine(url)
     yield url, session_factory(engine)
     engine.dispose()
 
 
-def test_migrations_go_up_and_down_and_match_the_models(tmp_path):
-    url = f"sqlite:///{tmp_path / 'm.db'}"
+def test_migrations_go_up_and_down_and_match_the_models(database_url):
+    url = database_url
     upgrade(url)
     engine = make_engine(url)
     tables = set(inspect(engine).get_table_names())
