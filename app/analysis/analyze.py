@@ -134,6 +134,11 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     except ValueError as exc:
         raise AnalysisError(f"bearing geometry: {exc}") from None
 
+    lowest = min(freqs.ftf, freqs.shaft)
+    if x.size / fs < 3 / lowest:
+        raise AnalysisError(f"the record ({x.size / fs:.3g} s) is shorter than three periods of the "
+                            f"cage frequency ({lowest:.3g} Hz): too short to resolve the fault families")
+
     signal = prewhiten(x) if prewhitening else x
     kurtogram = None
     if band == "kurtogram":
@@ -149,10 +154,6 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         chosen, source = (float(band[0]), float(band[1])), "manual"
         if not 0 <= chosen[0] < chosen[1] <= fs / 2:
             raise AnalysisError(f"band {chosen[0]:g}-{chosen[1]:g} Hz does not fit in 0-{fs / 2:g} Hz")
-    lowest = min(freqs.ftf, freqs.shaft)
-    if x.size / fs < 3 / lowest:
-        raise AnalysisError(f"the record ({x.size / fs:.3g} s) is shorter than three periods of the "
-                            f"cage frequency ({lowest:.3g} Hz): too short to resolve the fault families")
 
     filtered = bandpass(signal, fs, chosen)
     # The sensor's noise, as a seeded white signal through the same chain: its SES median is the

@@ -41,6 +41,11 @@ class Line:
     detected: bool
 
 
+def _line_weight(line: Line) -> float:
+    """Harmonic k weighs 1/sqrt(k); a sideband half its harmonic."""
+    return 1.0 / np.sqrt(line.order) * (0.5 if line.offset else 1.0)
+
+
 @dataclass
 class FamilyResult:
     name: str
@@ -64,12 +69,7 @@ class FamilyResult:
     def score(self) -> float:
         """Evidence in dB: the detected harmonics' ratios, the first ones weighted most, and half
         the weight for detected sidebands."""
-        total = 0.0
-        for line in self.lines:
-            if line.detected:
-                weight = 1.0 / np.sqrt(line.order) * (0.5 if line.offset else 1.0)
-                total += weight * line.ratio_db
-        return total
+        return sum(_line_weight(line) * line.ratio_db for line in self.lines if line.detected)
 
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "sideband": self.sideband_label,
@@ -151,10 +151,6 @@ def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[Fa
                 result.lines.append(Line(k, offset, target, found, amplitude, ratio, detected))
         results.append(result)
     return results
-
-
-def _line_weight(line: Line) -> float:
-    return 1.0 / np.sqrt(line.order) * (0.5 if line.offset else 1.0)
 
 
 def exclusive_scores(results: list[FamilyResult], tolerance: float) -> dict[str, float]:

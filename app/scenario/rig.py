@@ -47,14 +47,15 @@ _DRIVE_PRESETS: dict[str, dict[str, Any]] = {
     },
     # A stiff, fast research rig: a 1.5 kW-class DC servo motor (K_t = K_e = 1) with a tuned PI;
     # 0-30 Hz in 0.34 s to +-0.5 % with 2.5 % overshoot (docs/validation.md).
-    "servo": {
-        "motor_inertia": 0.005, "motor_damping": 0.002, "torque_constant": 1.0,
-        "back_emf_constant": 1.0, "resistance": 1.5, "inductance": 0.02,
-        "shaft_shear_modulus": 79e9, "shaft_length": 1.0, "shaft_damping_ratio": 0.034907,
-        "load_inertia": 0.002, "load_torque": 0.0, "friction_coefficient": 0.0015,
-        "controller": {"gain": 10.0, "integral_time": 0.05, "derivative_time": 0.0,
-                       "derivative_filter": 10.0, "output_limit": 400.0},
-    },
+}
+# A stiff, fast research rig: a 1.5 kW-class DC servo motor (K_t = K_e = 1) with a tuned PI;
+# 0-30 Hz in 0.34 s to +-0.5 % with 2.5 % overshoot (docs/validation.md).  Shaft as the paper's.
+_DRIVE_PRESETS["servo"] = {
+    **_DRIVE_PRESETS["paper"],
+    "motor_inertia": 0.005, "motor_damping": 0.002, "torque_constant": 1.0, "back_emf_constant": 1.0,
+    "resistance": 1.5, "inductance": 0.02, "load_inertia": 0.002,
+    "controller": {**_DRIVE_PRESETS["paper"]["controller"], "gain": 10.0, "integral_time": 0.05,
+                   "output_limit": 400.0},
 }
 
 _LOADING_PRESETS: dict[str, dict[str, Any]] = {
@@ -72,19 +73,15 @@ _LOADING_PRESETS: dict[str, dict[str, Any]] = {
         "position_controller": {"gain": 0.08, "integral_time": 800.0, "derivative_time": 0.0,
                                 "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
     },
-    # The library's hydraulics behind a stiff load path (1 MN/m) and a tuned force loop:
-    # 2 kN in 0.07 s, 30 kN in 0.64 s (flow-limited) to +-0.5 %, no overshoot to speak of.
-    "servo": {
-        "amplifier_gain": 1.0, "valve_gain": 0.056, "valve_natural_frequency": 500.0,
-        "valve_damping": 0.7, "piston_area": 15.26e-4, "volume": 0.1072, "bulk_modulus": 7e8,
-        "piston_mass": 2.5, "piston_damping": 156.06, "leakage": 0.0,
-        "load_spring_stiffness": 1e6, "load_spring_damping": 0.0,
-        "loop": "force",
-        "controller": {"gain": 4e-5, "integral_time": 5.0, "derivative_time": 0.0,
-                       "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
-        "position_controller": {"gain": 40.0, "integral_time": 5.0, "derivative_time": 0.0,
-                                "derivative_filter": 10.0, "output_limit": 1.25e-3 / 0.056},
-    },
+}
+# The library's hydraulics behind a stiff load path (1 MN/m) and a tuned force loop:
+# 2 kN in 0.07 s, 30 kN in 0.64 s (flow-limited) to +-0.5 %, no overshoot to speak of.
+_LOADING_PRESETS["servo"] = {
+    **_LOADING_PRESETS["paper"],
+    "load_spring_stiffness": 1e6,
+    "controller": {**_LOADING_PRESETS["paper"]["controller"], "gain": 4e-5, "integral_time": 5.0},
+    "position_controller": {**_LOADING_PRESETS["paper"]["position_controller"], "gain": 40.0,
+                            "integral_time": 5.0},
 }
 
 
