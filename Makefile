@@ -3,6 +3,9 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
+# Optional dependency groups to install: the tests' by default; none in the service image.
+EXTRAS ?= test
+SPEC := .$(if $(EXTRAS),[$(EXTRAS)])
 
 .PHONY: install run test bench figures clean
 
@@ -10,7 +13,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required"'
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '$(SPEC)'
 	touch $(STAMP)
 
 install: $(STAMP)

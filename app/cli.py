@@ -215,6 +215,11 @@ def cmd_serve(args: argparse.Namespace) -> None:
         raise CliError(f"--no-auth serves anyone who can reach {args.host}: it is allowed on loopback only")
     import signal
 
+    from app.core.config import get_settings
+    from app.core.logging import configure_logging
+
+    settings = get_settings()
+    configure_logging(settings.log_format, settings.log_level)
     url = _database_url(args)
     upgrade(url)
     workers = None
@@ -231,7 +236,7 @@ def cmd_serve(args: argparse.Namespace) -> None:
     signal.signal(signal.SIGINT, stop)
     try:
         uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False), host=args.host, port=args.port,
-                    log_level="warning")
+                    log_level="warning", access_log=False)  # the app logs each request itself
     finally:
         if workers is not None:
             workers.terminate()  # the supervisor stops its workers; they hand their jobs back
@@ -242,12 +247,35 @@ def cmd_serve(args: argparse.Namespace) -> None:
 
 
 def cmd_worker(args: argparse.Namespace) -> None:
+    from app.core.config import get_settings
+    from app.core.logging import configure_logging
     from app.jobs.worker import supervise
     from app.store.migrate import upgrade
 
+    if args.name is not None and (not args.name or ":" in args.name or len(args.name) > 100):
+        raise CliError(f"--name {args.name!r}: 1 to 100 characters, no colon")
+    settings = get_settings()
+    configure_logging(settings.log_format, settings.log_level)
     url = _database_url(args)
     upgrade(url)
-    supervise(url, args.concurrency, args.max_jobs)
+    supervise(url, args.concurrency, args.max_jobs, args.name)
+
+
+def cmd_prune(args: argparse.Namespace) -> None:
+    from app.core.config import get_settings
+    from app.jobs.retention import prune
+    from app.store.db import make_engine, session_factory
+    from app.store.migrate import upgrade
+
+    days = args.older_than_days or get_settings().retention_days
+    if not days or days <= 0:
+        raise CliError("--older-than-days must be positive (or set BENCH_RETENTION_DAYS)")
+    url = _database_url(args)
+    upgrade(url)
+    report = prune(session_factory(make_engine(url)), days, dry_run=args.dry_run)
+    verb = "would delete" if args.dry_run else "deleted"
+    print(f"{verb} the signals and artefacts of {report.results} jobs finished before "
+          f"{report.cutoff.isoformat(timespec='seconds')}Z ({report.bytes / 1e6:.1f} MB)", file=sys.stderr)
 
 
 def cmd_keys(args: argparse.Namespace) -> None:
@@ -361,6 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("worker", help="worker processes only, for a machine that joins a shared database")
     p.add_argument("--concurrency", type=int, default=os.cpu_count() or 1, help="processes (default: cores)")
     p.add_argument("--max-jobs", type=int, default=50, help="jobs per process before it is replaced")
+    p.add_argument("--name", help="host part of the worker identities (default: BENCH_WORKER_NAME or the host name)")
     p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
     p.set_defaults(func=cmd_worker)
 
@@ -384,6 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--admin", action="store_true", help="may cancel any job")
     k.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
     k.set_defaults(func=cmd_keys)
+
+    p = sub.add_parser("prune", help="delete the signals and artefacts of old jobs (their summaries stay)")
+    p.add_argument("--older-than-days", type=float, help="default: BENCH_RETENTION_DAYS")
+    p.add_argument("--dry-run", action="store_true", help="only say what would be deleted")
+    p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
+    p.set_defaults(func=cmd_prune)
 
     p = sub.add_parser("migrate", help="bring the result database to the newest schema")
     p.add_argument("--database-url", help="SQLAlchemy URL (default: BENCH_DATABASE_URL or sqlite:///var/bench.db)")

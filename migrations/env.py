@@ -1,4 +1,9 @@
-"""Alembic environment: the project's models, batch mode for SQLite's limited ALTER TABLE."""
+"""Alembic environment: the project's models, batch mode for SQLite's limited ALTER TABLE.
+
+On PostgreSQL the migration holds an advisory lock for its transaction, so that an API and worker
+hosts starting together migrate one after the other (the others then find nothing to do).  SQLite
+gets the same from its BEGIN IMMEDIATE write lock.
+"""
 
 from alembic import context
 
@@ -6,6 +11,7 @@ from app.core.config import get_settings
 from app.store.db import make_engine
 from app.store.models import Base
 
+MIGRATION_LOCK = 0x62656E6368  # "bench": the advisory lock key of migrations
 config = context.config
 url = config.get_main_option("sqlalchemy.url") or get_settings().database_url
 
@@ -21,6 +27,8 @@ def run_migrations_online() -> None:
     with engine.connect() as connection:
         context.configure(connection=connection, target_metadata=Base.metadata, render_as_batch=True)
         with context.begin_transaction():
+            if connection.dialect.name == "postgresql":
+                connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK})")
             context.run_migrations()
     engine.dispose()
 

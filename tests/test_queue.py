@@ -45,6 +45,16 @@ def test_migrations_go_up_and_down_and_match_the_models(database_url):
     engine.dispose()
 
 
+def test_hosts_starting_together_migrate_one_after_the_other(database_url):
+    # An API and worker hosts starting at once each migrate on start.
+    with multiprocessing.get_context("spawn").Pool(4) as pool:
+        pool.map(upgrade, [database_url] * 4)
+    engine = make_engine(database_url)
+    with engine.connect() as connection:
+        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == ["0002"]
+    engine.dispose()
+
+
 def test_jobs_are_claimed_by_priority_then_age_and_only_once(database):
     _, factory = database
     low, _ = queue.submit(factory, SCENARIO, priority=0)
@@ -128,6 +138,25 @@ def test_idempotency_key_returns_the_first_job_or_refuses_another_request(databa
         queue.submit(factory, SCENARIO, priority=3, idempotency_key="k1")
     other, created_other = queue.submit(factory, SCENARIO, idempotency_key="k2")
     assert created_other and other.id != first.id
+
+
+def test_racing_retries_of_the_keyless_local_user_make_one_job(database):
+    # owner NULL (a server without API keys): the unique (owner, key) constraint does not cover
+    # NULLs on PostgreSQL; the partial unique index must.
+    from concurrent.futures import ThreadPoolExecutor
+
+    _, factory = database
+    barrier = __import__("threading").Barrier(8)
+
+    def retry(_):
+        barrier.wait()
+        return queue.submit(factory, SCENARIO, idempotency_key="race")
+
+    with ThreadPoolExecutor(8) as pool:
+        outcomes = list(pool.map(retry, range(8)))
+    assert len({job.id for job, _ in outcomes}) == 1 and sum(created for _, created in outcomes) == 1
+    with factory() as session:
+        assert len(session.scalars(select(Job).where(Job.idempotency_key == "race")).all()) == 1
 
 
 def test_completion_stores_result_and_artefacts_atomically_and_only_for_the_holder(database):

@@ -1,4 +1,5 @@
-"""The service end to end: a real `bench serve` on 127.0.0.1, real worker processes, a real SQLite file."""
+"""The service end to end: a real `bench serve` on 127.0.0.1, real worker processes, and a real
+database: a SQLite file, then a throwaway database on the PostgreSQL server."""
 
 import io
 import json
@@ -14,66 +15,24 @@ import numpy as np
 import pytest
 
 from app.engine import simulate
+from tests.databases import DATABASES, throwaway_database
+from tests.service import create_key, start_server, stop_server, wait_for
 
 CASE_A = {"name": "case A outer, short", "defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
           "simulation": {"duration": 1.0, "sample_rate": 20000}}
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def create_key(url: str, name: str, admin: bool = False) -> str:
-    args = [sys.executable, "-m", "app.cli", "keys", "create", name, "--database-url", url] + (["--admin"] if admin else [])
-    return subprocess.run(args, capture_output=True, text=True, check=True).stdout.strip()
-
-
-def start_server(url: str, *options: str) -> tuple[subprocess.Popen, str]:
-    """``bench serve`` on a free loopback port, with a 3 s lease; returns (process, base URL)."""
-    port = free_port()
-    env = {**os.environ, "BENCH_LEASE_SECONDS": "3"}
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--database-url", url,
-                             *options], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True)
-    base = f"http://127.0.0.1:{port}"
-    for _ in range(150):
-        try:
-            if httpx.get(f"{base}/healthz", timeout=1).status_code == 200:
-                return proc, base
-        except httpx.TransportError:
-            time.sleep(0.2)
-    proc.kill()
-    pytest.fail(f"the server did not start: {proc.stdout.read().decode()[-2000:]}")
-
-
-def stop_server(proc: subprocess.Popen) -> None:
-    os.killpg(proc.pid, signal.SIGTERM)
-    proc.wait(timeout=90)
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    url = f"sqlite:///{tmp_path_factory.mktemp('service') / 'bench.db'}"
-    keys = {"alice": create_key(url, "alice"), "bob": create_key(url, "bob")}
-    proc, base = start_server(url, "--workers", "2")
-    yield {"base": base, "keys": keys, "url": url, "proc": proc}
-    stop_server(proc)
+@pytest.fixture(scope="module", params=DATABASES)
+def server(request, tmp_path_factory):
+    with throwaway_database(request.param, tmp_path_factory.mktemp("service")) as url:
+        keys = {"alice": create_key(url, "alice"), "bob": create_key(url, "bob")}
+        proc, base = start_server(url, "--workers", "2")
+        yield {"base": base, "keys": keys, "url": url, "proc": proc}
+        stop_server(proc)
 
 
 def client(server, who="alice") -> httpx.Client:
     return httpx.Client(base_url=server["base"], headers={"Authorization": f"Bearer {server['keys'][who]}"}, timeout=30)
-
-
-def wait_for(c: httpx.Client, job_id: str, statuses=("succeeded", "failed", "cancelled"), timeout=120) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        job = c.get(f"/v1/jobs/{job_id}").json()
-        if job["status"] in statuses:
-            return job
-        time.sleep(0.2)
-    pytest.fail(f"job {job_id} still {job['status']} after {timeout} s")
 
 
 def test_a_new_users_path_from_submission_to_report(server, tmp_path):
@@ -277,11 +236,7 @@ def test_list_filters_by_defect_and_bearing(server):
 def test_sigterm_hands_the_job_back_and_too_many_queued_jobs_are_refused(tmp_path):
     url = f"sqlite:///{tmp_path / 'limits.db'}"
     key = create_key(url, "dave")
-    os.environ["BENCH_MAX_QUEUED_PER_KEY"] = "3"
-    try:
-        proc, base = start_server(url, "--workers", "1")
-    finally:
-        del os.environ["BENCH_MAX_QUEUED_PER_KEY"]
+    proc, base = start_server(url, "--workers", "1", max_queued_per_key="3")
     from app.store.db import make_engine, session_factory
     from app.store.models import Job
 
@@ -340,3 +295,60 @@ def test_stopping_serve_stops_its_workers(tmp_path):
             break
         time.sleep(0.2)
     assert not alive, f"left behind: {alive}"
+
+
+def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server):
+    with client(server) as c:
+        job = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
+        assert wait_for(c, job["id"])["status"] == "succeeded"
+        text = httpx.get(f"{server['base']}/metrics", timeout=30)
+        assert text.headers["content-type"].startswith("text/plain; version=0.0.4")
+        samples = {}
+        for line in text.text.splitlines():
+            if line and not line.startswith("#"):
+                name, value = line.rsplit(" ", 1)
+                samples[name] = float(value)
+        assert samples['bench_jobs{status="succeeded"}'] >= 1
+        count = samples['bench_job_duration_seconds_count{status="succeeded"}']
+        assert samples['bench_job_duration_seconds_bucket{status="succeeded",le="+Inf"}'] == count >= 1
+        assert 0 < samples['bench_job_duration_seconds_sum{status="succeeded"}'] < 600 * count
+        assert samples['bench_workers{state="idle"}'] + samples['bench_workers{state="busy"}'] == 2
+        registered = c.get("/v1/workers").json()
+        workers = [w for w in registered if w["state"] in ("idle", "busy")]
+        assert len(workers) == 2 and sum(w["jobs_done"] for w in registered) >= 1
+        # The worker SIGKILLed by an earlier test is the silent one the metrics count.
+        assert samples['bench_workers{state="silent"}'] == sum(w["state"] == "silent" for w in registered)
+        assert all(w["host"] == socket.gethostname() and w["id"].startswith(w["host"] + ":") for w in workers)
+        for w in workers:
+            assert samples[f'bench_worker_heartbeat_age_seconds{{worker="{w["id"]}",host="{w["host"]}"}}'] < 3
+
+
+def test_a_job_over_its_wall_time_limit_is_failed_and_old_signals_are_pruned(tmp_path):
+    url = f"sqlite:///{tmp_path / 'limits.db'}"
+    proc, base = start_server(url, "--workers", "1", "--no-auth", job_time_limit="2")
+    try:
+        with httpx.Client(base_url=base, timeout=30) as c:
+            done = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
+            assert wait_for(c, done["id"])["status"] == "succeeded"
+            endless = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 50, "sample_rate": 10000}}
+            slow = wait_for(c, c.post("/v1/jobs", json={"scenario": endless}).json()["id"], timeout=60)
+            assert slow["status"] == "failed" and "wall-time limit of 2 s" in slow["error"] and slow["attempts"] == 1
+            follow = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
+            assert wait_for(c, follow["id"])["status"] == "succeeded"  # the worker lived on
+
+            dry = subprocess.run([sys.executable, "-m", "app.cli", "prune", "--older-than-days", "1e-9", "--dry-run",
+                                  "--database-url", url], capture_output=True, text=True, timeout=60)
+            assert dry.returncode == 0 and "would delete the signals and artefacts of 2 jobs" in dry.stderr
+            assert c.get(f"/v1/jobs/{done['id']}/signals").status_code == 200
+            pruned = subprocess.run([sys.executable, "-m", "app.cli", "prune", "--older-than-days", "1e-9",
+                                     "--database-url", url], capture_output=True, text=True, timeout=60)
+            assert pruned.returncode == 0 and "deleted the signals and artefacts of 2 jobs" in pruned.stderr
+            for route in ("signals", "report.pdf", "figures/ses.png"):
+                gone = c.get(f"/v1/jobs/{done['id']}/{route}")
+                assert gone.status_code == 410 and "retention" in gone.json()["detail"]
+            assert c.get(f"/v1/jobs/{done['id']}/result").json()["characteristic_frequencies"]["bpfo"] > 0
+            refused = subprocess.run([sys.executable, "-m", "app.cli", "prune", "--database-url", url],
+                                     capture_output=True, text=True, timeout=60)
+            assert refused.returncode == 2 and "--older-than-days" in refused.stderr
+    finally:
+        stop_server(proc)

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import logging
+import time
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
 
 from app import __version__
 from app.api import problems
-from app.api.routes import catalog, jobs
+from app.api.routes import catalog, jobs, operations
 from app.store.db import make_engine, session_factory
 from app.store.migrate import upgrade
+
+request_log = logging.getLogger("bench.api")
 
 
 def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> FastAPI:
@@ -31,7 +35,18 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> Fa
     app = FastAPI(title="Virtual bearing test bench", version=__version__, lifespan=lifespan,
                   description="Submit bench scenarios, follow their jobs, download signals, results and reports.")
     app.state.auth = auth
+
+    @app.middleware("http")
+    async def log_request(request: Request, call_next):
+        started = time.perf_counter()
+        response = await call_next(request)
+        request_log.info("request", extra={"method": request.method, "path": request.url.path, "status": response.status_code,
+                                "ms": round(1000 * (time.perf_counter() - started), 1)})
+        return response
+
     problems.install(app)
+    problems.install_openapi(app)
     app.include_router(jobs.router)
     app.include_router(catalog.router)
+    app.include_router(operations.router)
     return app

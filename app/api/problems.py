@@ -4,16 +4,39 @@ from __future__ import annotations
 
 from fastapi import Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
-from pydantic import ValidationError
+from pydantic import BaseModel, Field, ValidationError
+from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException
 
 from app.scenario.errors import field_path
 
 MEDIA_TYPE = "application/problem+json"
 TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
-          406: "Not acceptable", 409: "Conflict", 413: "Payload too large", 415: "Unsupported media type", 422: "Unprocessable content",
+          406: "Not acceptable", 409: "Conflict", 410: "Gone", 413: "Payload too large", 415: "Unsupported media type", 422: "Unprocessable content",
           429: "Too many requests", 500: "Internal server error", 503: "Service unavailable"}
+
+
+class FieldError(BaseModel):
+    field: str = Field(description="the offending field, as the request wrote it: scenario.defects[0].width")
+    message: str
+
+
+class ProblemDocument(BaseModel):
+    """The body of every error answer (RFC 9457)."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str = Field(description="what is wrong, in one line")
+    instance: str = Field(description="the request path")
+    errors: list[FieldError] | None = Field(None, description="one entry per invalid field (400, 422)")
+
+
+def documented(*statuses: int) -> dict:
+    """The ``responses=`` of a route that may answer with these error statuses."""
+    return {status: {"description": TITLES[status]} for status in statuses}
 
 
 class Problem(Exception):
@@ -37,6 +60,16 @@ def validation_errors(exc: ValidationError, prefix: tuple = ()) -> list[dict]:
     return [{"field": field_path(prefix + tuple(e["loc"])), "message": e["msg"]} for e in exc.errors()]
 
 
+def _allowed_methods(app, request: Request) -> list[str]:
+    from starlette.routing import Match
+
+    methods = set()
+    for route in app.router.routes:
+        if getattr(route, "methods", None) and route.matches(request.scope)[0] != Match.NONE:
+            methods |= route.methods
+    return sorted(methods)
+
+
 def install(app) -> None:
     @app.exception_handler(Problem)
     async def _problem(request: Request, exc: Problem):
@@ -53,8 +86,46 @@ def install(app) -> None:
 
     @app.exception_handler(HTTPException)
     async def _http(request: Request, exc: HTTPException):
-        return problem_response(exc.status_code, str(exc.detail), request.url.path, headers=exc.headers)
+        headers = exc.headers
+        if exc.status_code == 405:
+            # Starlette names the methods of the first route on the path only; name them all.
+            headers = {**(headers or {}), "Allow": ", ".join(_allowed_methods(app, request))}
+        return problem_response(exc.status_code, str(exc.detail), request.url.path, headers=headers)
+
+    @app.exception_handler(OperationalError)
+    @app.exception_handler(InterfaceError)
+    async def _database_unavailable(request: Request, exc: Exception):
+        # A restarting or unreachable database: nothing was changed, and a retry will do.
+        return problem_response(503, "the result database is unavailable; retry shortly", request.url.path,
+                                headers={"Retry-After": "2"})
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):
         return problem_response(500, "internal error", request.url.path)
+
+
+def install_openapi(app) -> None:
+    """Describe every 4xx/5xx answer as the problem document it is (FastAPI's default 422 schema
+    is replaced: this API never sends it)."""
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            schema = get_openapi(title=app.title, version=app.version, description=app.description,
+                                 routes=app.routes)
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            for name in ("HTTPValidationError", "ValidationError"):
+                components.pop(name, None)
+            definitions = ProblemDocument.model_json_schema(ref_template="#/components/schemas/{model}")
+            components.update(definitions.pop("$defs", {}))
+            components["ProblemDocument"] = definitions
+            problem = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDocument"}}}
+            for operations in schema["paths"].values():
+                for operation in operations.values():
+                    for status, response in operation["responses"].items():
+                        if status[0] in "45":
+                            response["content"] = problem
+                            response["description"] = TITLES.get(int(status), response["description"])
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
-from datetime import datetime
-
+from datetime import UTC, datetime
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 
 from app.store.models import Job
+
+
+# The database stores naive UTC; the API says so (RFC 3339 needs the offset).
+UtcDateTime = Annotated[datetime, AfterValidator(lambda d: d if d.tzinfo else d.replace(tzinfo=UTC))]
 
 
 class JobRequest(BaseModel):
@@ -31,9 +34,9 @@ class JobView(BaseModel):
     tags: list[str]
     error: str | None
     scenario_hash: str
-    created_at: datetime
-    started_at: datetime | None
-    finished_at: datetime | None
+    created_at: UtcDateTime
+    started_at: UtcDateTime | None
+    finished_at: UtcDateTime | None
     links: dict[str, str]
 
     @classmethod
@@ -51,3 +54,15 @@ class JobView(BaseModel):
 class JobPage(BaseModel):
     jobs: list[JobView]
     next_cursor: str | None
+
+
+class WorkerView(BaseModel):
+    id: str = Field(description="host:pid:random")
+    host: str
+    pid: int
+    state: str = Field(description="busy, idle, silent (no heartbeat within a lease) or stopped")
+    started_at: UtcDateTime
+    last_seen_at: UtcDateTime
+    stopped_at: UtcDateTime | None
+    jobs_done: int
+    current_job_id: str | None

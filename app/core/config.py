@@ -21,12 +21,22 @@ class Settings(BaseSettings):
     max_defects: int = Field(64, gt=0, description="Cap on the number of defects in one scenario.")
     database_url: str = Field(
         "sqlite:///var/bench.db",
-        description="SQLAlchemy URL of the result database (SQLite file by default; PostgreSQL later).",
+        description="SQLAlchemy URL of the result database: a SQLite file (the default) or "
+        "postgresql+psycopg://user:password@host:5432/db.",
     )
     lease_seconds: float = Field(30.0, gt=0, description="A running job's lease, renewed by heartbeats, s.")
     max_attempts: int = Field(3, gt=0, description="Runs of a job before it fails for good.")
     max_request_bytes: int = Field(1_000_000, gt=0, description="Largest job submission body, bytes (413 above).")
     max_queued_per_key: int = Field(10_000, gt=0, description="Queued jobs one API key may have (429 above).")
+    job_time_limit: float = Field(
+        3600.0, gt=0, description="Wall time one job may run, s; a job over it is stopped and failed (not retried).")
+    retention_days: float | None = Field(
+        None, gt=0, description="Delete the signals and artefacts of jobs finished this many days ago (the job "
+        "and its summary stay); unset keeps everything.")
+    worker_name: str | None = Field(
+        None, max_length=100, pattern="^[^:]+$", description="Host part of the worker identities (default: the host name).")
+    log_format: str = Field("text", pattern="^(text|json)$", description="Log lines as text or as JSON objects.")
+    log_level: str = Field("INFO", pattern="^(DEBUG|INFO|WARNING|ERROR)$", description="Log level.")
 
 
 @lru_cache

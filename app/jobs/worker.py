@@ -4,6 +4,10 @@
 renews its lease from a heartbeat thread for as long as a job runs, stops when the job is cancelled,
 and exits after ``max_jobs`` jobs to be replaced (so no per-process cache or leak grows without
 bound).  On SIGTERM a worker stops its simulation between chunks and hands the job back.
+
+The database may go away (a PostgreSQL restart, a network cut): every database call of a worker is
+retried with back-off until it answers again, and a result that cannot be stored before its lease
+expires is simply run again elsewhere; the queue's holder checks keep that to one stored result.
 """
 
 from __future__ import annotations
@@ -19,37 +23,60 @@ import time
 import traceback
 import uuid
 
+from sqlalchemy.exc import InterfaceError, OperationalError
+
 from app.core.config import Settings, get_settings
-from app.jobs import queue
+from app.jobs import queue, registry
 
 log = logging.getLogger("bench.worker")
 HEARTBEAT_SECONDS = 1.0
 IDLE_SLEEP = 0.05  # s between claims on an empty queue: the latency floor of a job
+PRUNE_INTERVAL = 3600.0  # s between two retention passes of a supervisor
+# What a lost or restarting database raises (SQLite's "database is locked" included): worth a retry.
+DATABASE_UNAVAILABLE = (OperationalError, InterfaceError)
 
 
-def worker_identity() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
+def worker_identity(host: str | None = None) -> str:
+    return f"{host or socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
 
 
-def run_one(factory, job, worker_id: str, settings: Settings, stopping) -> str:
+def persist(call, what: str, give_up=lambda: False, max_delay: float = 5.0):
+    """``call()``, retried with back-off while the database is unavailable (or until ``give_up()``)."""
+    delay = 0.1
+    while True:
+        try:
+            return call()
+        except DATABASE_UNAVAILABLE as exc:
+            if give_up():
+                raise
+            log.warning("%s: database unavailable (%s); retrying in %.1f s", what,
+                        str(exc).splitlines()[0][:200], delay, extra={"operation": what})
+            time.sleep(delay)
+            delay = min(2 * delay, max_delay)
+
+
+def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_done: int = 0) -> str:
     """Run a claimed job to its end; returns the final status.
 
     A heartbeat thread renews the lease every HEARTBEAT_SECONDS for the whole job, analysis and
     report rendering included, and raises the stop flag when the job is cancelled or lost; the
-    simulation's progress callback reads that flag between chunks.
+    simulation's progress callback reads that flag between chunks, and the job's wall-time limit.
     """
     from app.engine import SimulationCancelled
     from app.jobs.execute import run_scenario
 
-    state = {"progress": 0.0, "stop": False}
+    state = {"progress": 0.0, "stop": False, "timed_out": False}
     finished = threading.Event()
+    started = time.monotonic()
 
     def beat():
         while not finished.wait(HEARTBEAT_SECONDS):
             try:
                 alive = queue.heartbeat(factory, job.id, worker_id, state["progress"], settings.lease_seconds)
+                registry.seen(factory, worker_id, job.id, jobs_done)
             except Exception as exc:  # a database hiccup: try again at the next beat
-                log.warning("heartbeat of job %s failed: %s", job.id, exc)
+                log.warning("heartbeat of job %s failed: %s", job.id, str(exc).splitlines()[0][:200],
+                            extra={"job_id": job.id, "worker_id": worker_id})
                 continue
             if not alive:
                 state["stop"] = True
@@ -60,39 +87,52 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping) -> str:
 
     def progress(fraction: float):
         state["progress"] = 0.9 * fraction  # the rest is analysis and report
-        return False if (state["stop"] or stopping()) else None
+        if time.monotonic() - started > settings.job_time_limit:
+            state["timed_out"] = True
+        return False if (state["stop"] or state["timed_out"] or stopping()) else None
+
+    def stored(call, what: str) -> bool:
+        return persist(call, f"{what} job {job.id}")
 
     try:
         output = run_scenario(json.loads(job.scenario), progress)
     except SimulationCancelled:
         finished.set()
+        if state["timed_out"]:
+            stored(lambda: queue.fail(factory, job.id, worker_id, f"stopped: the job ran over its wall-time "
+                                      f"limit of {settings.job_time_limit:g} s (BENCH_JOB_TIME_LIMIT)"), "fail")
+            return "failed"
         if stopping():
-            queue.release(factory, job.id, worker_id)
+            stored(lambda: queue.release(factory, job.id, worker_id), "release")
             return "queued"
-        queue.mark_cancelled(factory, job.id, worker_id)
+        stored(lambda: queue.mark_cancelled(factory, job.id, worker_id), "cancel")
         return "cancelled"
     except Exception as exc:  # the job fails, the worker lives on
         finished.set()
-        log.warning("job %s failed: %s", job.id, exc)
-        queue.fail(factory, job.id, worker_id, f"{exc.__class__.__name__}: {exc}")
+        log.warning("job %s failed: %s", job.id, exc, extra={"job_id": job.id, "worker_id": worker_id})
         log.debug("%s", traceback.format_exc())
+        error = f"{exc.__class__.__name__}: {exc}"
+        stored(lambda: queue.fail(factory, job.id, worker_id, error), "fail")
         return "failed"
     finally:
         finished.set()
         heart.join()
-    stored = queue.complete(factory, job.id, worker_id, summary=output.summary, signals=output.signals,
-                            sample_rate=output.sample_rate, engine_version=output.engine_version,
-                            artefacts=output.artefacts)
-    return "succeeded" if stored else "lost"
+    done = stored(lambda: queue.complete(factory, job.id, worker_id, summary=output.summary,
+                                         signals=output.signals, sample_rate=output.sample_rate,
+                                         engine_version=output.engine_version, artefacts=output.artefacts),
+                  "complete")
+    return "succeeded" if done else "lost"
 
 
-def worker_main(database_url: str, max_jobs: int, worker_id: str | None = None) -> None:
+def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> None:
     """One worker process: claim and run until ``max_jobs`` are done or SIGTERM."""
+    from app.core.logging import configure_logging
     from app.store.db import make_engine, session_factory
 
     settings = get_settings()
+    configure_logging(settings.log_format, settings.log_level)
     factory = session_factory(make_engine(database_url))
-    worker_id = worker_id or worker_identity()
+    worker_id = worker_identity(host or settings.worker_name)
     parent = os.getppid()
     stop = {"flag": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
@@ -102,20 +142,61 @@ def worker_main(database_url: str, max_jobs: int, worker_id: str | None = None) 
         # An orphan (the supervisor died) stops too, rather than run on unsupervised.
         return stop["flag"] or os.getppid() != parent
 
-    done = 0
+    try:
+        persist(lambda: registry.register(factory, worker_id, worker_id.split(":")[0], os.getpid()), "register",
+                stopping)
+    except DATABASE_UNAVAILABLE:
+        return
+    log.info("worker started", extra={"worker_id": worker_id})
+    done, last_seen = 0, 0.0
+    delay = 0.1
     while not stopping() and done < max_jobs:
-        queue.rescue_expired(factory)
-        job = queue.claim(factory, worker_id, settings.lease_seconds)
+        try:
+            if time.monotonic() - last_seen > HEARTBEAT_SECONDS:
+                registry.seen(factory, worker_id, None, done)
+                last_seen = time.monotonic()
+            queue.rescue_expired(factory)
+            job = queue.claim(factory, worker_id, settings.lease_seconds)
+            delay = 0.1
+        except DATABASE_UNAVAILABLE as exc:
+            log.warning("database unavailable (%s); retrying in %.1f s", str(exc).splitlines()[0][:200], delay,
+                        extra={"worker_id": worker_id})
+            time.sleep(delay)
+            delay = min(2 * delay, 5.0)
+            continue
         if job is None:
             time.sleep(IDLE_SLEEP)
             continue
-        status = run_one(factory, job, worker_id, settings, stopping)
-        log.info("job %s %s", job.id, status)
+        started = time.monotonic()
+        status = run_one(factory, job, worker_id, settings, stopping, done)
         done += 1
+        log.info("job %s %s", job.id, status, extra={"job_id": job.id, "worker_id": worker_id, "status": status,
+                                                     "seconds": round(time.monotonic() - started, 3)})
+    try:
+        registry.stopped(factory, worker_id)
+    except DATABASE_UNAVAILABLE:
+        pass  # it will look silent, and be forgotten in a day
+    log.info("worker stopped after %d jobs", done, extra={"worker_id": worker_id})
 
 
-def supervise(database_url: str, concurrency: int, max_jobs: int = 50) -> None:
+def housekeeping(factory, settings: Settings) -> None:
+    """What one host does now and then: forget long-gone workers; prune old results if configured."""
+    from app.jobs.retention import prune
+
+    registry.forget_old(factory)
+    if settings.retention_days:
+        report = prune(factory, settings.retention_days)
+        if report.results:
+            log.info("pruned %d results (%d bytes) finished before %s", report.results, report.bytes,
+                     report.cutoff.isoformat(timespec="seconds"), extra={"pruned": report.results})
+
+
+def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str | None = None) -> None:
     """Keep ``concurrency`` worker processes running until SIGTERM/SIGINT; replace any that exits."""
+    from app.store.db import make_engine, session_factory
+
+    settings = get_settings()
+    factory = session_factory(make_engine(database_url))
     context = multiprocessing.get_context("spawn")
     stopping = {"flag": False}
 
@@ -126,12 +207,20 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50) -> None:
     signal.signal(signal.SIGINT, stop)
     parent = os.getppid()
     procs: list[multiprocessing.Process] = []
+    next_housekeeping = 0.0
     while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too
         procs = [p for p in procs if p.is_alive()]
         while len(procs) < concurrency and not stopping["flag"]:
-            p = context.Process(target=worker_main, args=(database_url, max_jobs), daemon=False)
+            p = context.Process(target=worker_main, args=(database_url, max_jobs, host), daemon=False)
             p.start()
             procs.append(p)
+        if time.monotonic() > next_housekeeping:
+            try:
+                housekeeping(factory, settings)
+                next_housekeeping = time.monotonic() + PRUNE_INTERVAL
+            except DATABASE_UNAVAILABLE as exc:
+                log.warning("housekeeping postponed: %s", str(exc).splitlines()[0][:200])
+                next_housekeeping = time.monotonic() + 30
         time.sleep(0.2)
     for p in procs:
         if p.is_alive():

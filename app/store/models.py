@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 
 from sqlalchemy import (
-    Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint,
+    Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint, text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -30,6 +30,9 @@ class Job(Base):
     __tablename__ = "jobs"
     __table_args__ = (
         UniqueConstraint("owner_id", "idempotency_key", name="uq_jobs_owner_idempotency"),
+        # NULLs are distinct in a unique constraint: the single local user (owner NULL) needs its own.
+        Index("uq_jobs_local_idempotency", "idempotency_key", unique=True,
+              sqlite_where=text("owner_id IS NULL"), postgresql_where=text("owner_id IS NULL")),
         Index("ix_jobs_claim", "status", "priority", "created_at"),
         Index("ix_jobs_lease", "status", "lease_expires_at"),
     )
@@ -60,10 +63,11 @@ class Result(Base):
 
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
     summary: Mapped[str] = mapped_column(Text)  # JSON: provenance, frequencies, metrics, diagnosis
-    signals: Mapped[bytes] = mapped_column(LargeBinary)  # compressed NPZ, float32 channels
+    signals: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)  # compressed NPZ, float32; None once pruned
     sample_rate: Mapped[float] = mapped_column(Float)
     engine_version: Mapped[str] = mapped_column(String(32))
     created_at: Mapped[datetime] = mapped_column(DateTime())
+    pruned_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)  # signals and artefacts deleted
 
 
 class Artefact(Base):
@@ -77,3 +81,18 @@ class Artefact(Base):
     content: Mapped[bytes] = mapped_column(LargeBinary)
     etag: Mapped[str] = mapped_column(String(64))  # SHA-256 of the content
     created_at: Mapped[datetime] = mapped_column(DateTime())
+
+
+class Worker(Base):
+    """A worker process, wherever it runs: registered on start, seen at every claim and heartbeat."""
+
+    __tablename__ = "workers"
+
+    id: Mapped[str] = mapped_column(String(200), primary_key=True)  # host:pid:random
+    host: Mapped[str] = mapped_column(String(200))
+    pid: Mapped[int] = mapped_column(Integer)
+    started_at: Mapped[datetime] = mapped_column(DateTime())
+    last_seen_at: Mapped[datetime] = mapped_column(DateTime(), index=True)
+    stopped_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    jobs_done: Mapped[int] = mapped_column(Integer, default=0)
+    current_job_id: Mapped[str | None] = mapped_column(String(32), nullable=True)

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Depends
 from sqlalchemy import text
 
 from app.api.deps import get_factory
-from app.api.problems import Problem
+from app.api.problems import Problem, documented
 from app.engine.frequencies import fault_frequencies
 from app.scenario.catalog import BEARING_CATALOG, lookup_bearing
 
@@ -26,7 +26,8 @@ def list_bearings() -> list[dict]:
     return [_bearing(entry) for entry in BEARING_CATALOG.values()]
 
 
-@router.get("/v1/bearings/{designation}", tags=["catalog"], summary="One catalog bearing")
+@router.get("/v1/bearings/{designation}", tags=["catalog"], summary="One catalog bearing",
+            responses=documented(404))
 def get_bearing(designation: str) -> dict:
     try:
         return _bearing(lookup_bearing(designation))
@@ -34,7 +35,8 @@ def get_bearing(designation: str) -> dict:
         raise Problem(404, exc.args[0]) from None
 
 
-@router.get("/healthz", tags=["health"], summary="Liveness and database reachability")
+@router.get("/healthz", tags=["health"], summary="Liveness and database reachability",
+            responses=documented(503))
 def health(factory=Depends(get_factory)) -> dict:
     try:
         with factory() as session:

@@ -14,14 +14,14 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.api.deps import Caller, get_caller, get_factory
-from app.api.problems import Problem, validation_errors
+from app.api.problems import Problem, documented, validation_errors
 from app.api.schemas import JobPage, JobRequest, JobView
 from app.core.config import get_settings
 from app.jobs import queue
 from app.scenario.models import Scenario
 from app.store.models import Artefact, Job, Result
 
-router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=documented(401, 503))
 Factory = sessionmaker[Session]
 
 
@@ -35,7 +35,8 @@ def _job(factory: Factory, job_id: str) -> Job:
 JSON_TYPES = ("application/json", "application/problem+json")
 
 
-@router.post("", status_code=202, response_model=JobView, summary="Submit a scenario")
+@router.post("", status_code=202, response_model=JobView, summary="Submit a scenario",
+             responses=documented(400, 413, 415, 422, 429))
 async def submit_job(request: Request, response: Response, factory: Factory = Depends(get_factory),
                      caller: Caller = Depends(get_caller),
                      idempotency_key: str | None = Header(None, max_length=200)) -> JobView:
@@ -87,7 +88,8 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
     return job
 
 
-@router.get("/{job_id}", response_model=JobView, summary="Status, progress and links of a job")
+@router.get("/{job_id}", response_model=JobView, summary="Status, progress and links of a job",
+            responses=documented(404))
 def get_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
     return JobView.of(_job(factory, job_id))
 
@@ -96,7 +98,7 @@ def _cursor(job: Job) -> str:
     return base64.urlsafe_b64encode(f"{job.created_at.isoformat()}|{job.id}".encode()).decode()
 
 
-@router.get("", response_model=JobPage, summary="A page of jobs, newest first")
+@router.get("", response_model=JobPage, summary="A page of jobs, newest first", responses=documented(422))
 def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
               tag: str | None = None,
@@ -138,7 +140,8 @@ def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(
     return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=_cursor(jobs[-1]) if more else None)
 
 
-@router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job")
+@router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job",
+             responses=documented(403, 404))
 def cancel_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
     job = _job(factory, job_id)
     if not caller.admin and job.owner_id != caller.id:
@@ -154,16 +157,26 @@ def _result(factory: Factory, job_id: str) -> Result:
         return session.get(Result, job_id)
 
 
-@router.get("/{job_id}/result", summary="Summary: provenance, characteristic frequencies, metrics, diagnosis")
+def _unpruned(result: Result) -> Result:
+    if result.pruned_at is not None:
+        raise Problem(410, f"the signals and artefacts of job {result.job_id} were deleted on "
+                           f"{result.pruned_at.isoformat(timespec='seconds')}Z by the retention policy; "
+                           f"its summary remains at /v1/jobs/{result.job_id}/result")
+    return result
+
+
+@router.get("/{job_id}/result", summary="Summary: provenance, characteristic frequencies, metrics, diagnosis",
+            responses=documented(404, 409))
 def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> dict:
     return json.loads(_result(factory, job_id).summary)
 
 
 @router.get("/{job_id}/signals", summary="The signals as NPZ, CSV, HDF5 or MAT, optionally a channel selection",
-            responses={200: {"content": {"application/octet-stream": {}, "text/csv": {}}}})
+            responses={200: {"content": {"application/octet-stream": {}, "text/csv": {}, "application/x-hdf5": {}}},
+                       **documented(404, 409, 410, 422)})
 def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                 format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
-    result = _result(factory, job_id)
+    result = _unpruned(_result(factory, job_id))
     with np.load(io.BytesIO(result.signals), allow_pickle=False) as stored:
         available = [k for k in stored.files if k not in ("scenario", "metadata")]
         wanted = available if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
@@ -200,7 +213,7 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
 
 
 def _artefact(factory: Factory, job_id: str, name: str, if_none_match: str | None) -> Response:
-    _result(factory, job_id)
+    _unpruned(_result(factory, job_id))
     with factory() as session:
         artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == name))
     if artefact is None:
@@ -212,14 +225,17 @@ def _artefact(factory: Factory, job_id: str, name: str, if_none_match: str | Non
                     headers={"ETag": etag, "Cache-Control": "private, max-age=3600"})
 
 
-@router.get("/{job_id}/report.pdf", summary="The PDF report", responses={200: {"content": {"application/pdf": {}}}})
+@router.get("/{job_id}/report.pdf", summary="The PDF report",
+            responses={200: {"content": {"application/pdf": {}}}, 304: {"description": "Not modified (ETag)"},
+                       **documented(404, 409, 410)})
 def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                if_none_match: str | None = Header(None)) -> Response:
     return _artefact(factory, job_id, "report.pdf", if_none_match)
 
 
 @router.get("/{job_id}/figures/{name}.png", summary="A report figure",
-            responses={200: {"content": {"image/png": {}}}})
+            responses={200: {"content": {"image/png": {}}}, 304: {"description": "Not modified (ETag)"},
+                       **documented(404, 409, 410)})
 def get_figure(job_id: str, name: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                if_none_match: str | None = Header(None)) -> Response:
     return _artefact(factory, job_id, f"{name}.png", if_none_match)

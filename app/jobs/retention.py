@@ -1,0 +1,42 @@
+"""Retention: delete the bulky part of old results (signals and artefacts), keep the record.
+
+The job row and its summary (provenance, characteristic frequencies, metrics, diagnosis) stay, so
+a dataset's index outlives its signals; the signals and report routes answer 410 Gone afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from sqlalchemy import delete, func, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.jobs.queue import utcnow
+from app.store.db import transaction
+from app.store.models import Artefact, Job, Result
+
+
+@dataclass(frozen=True)
+class PruneReport:
+    results: int  # results whose signals and artefacts were deleted
+    bytes: int  # stored bytes freed (signals and artefacts)
+    cutoff: datetime
+
+
+def prune(factory: sessionmaker[Session], older_than_days: float, dry_run: bool = False) -> PruneReport:
+    """Delete signals and artefacts of jobs finished more than ``older_than_days`` days ago."""
+    if older_than_days <= 0:
+        raise ValueError(f"older_than_days must be positive, not {older_than_days}")
+    cutoff = utcnow() - timedelta(days=older_than_days)
+    old = select(Job.id).where(Job.finished_at < cutoff).scalar_subquery()
+    with transaction(factory) as session:
+        targets = Result.job_id.in_(old) & Result.pruned_at.is_(None)
+        count = session.scalar(select(func.count()).select_from(Result).where(targets))
+        signal_bytes = session.scalar(select(func.coalesce(func.sum(func.length(Result.signals)), 0)).where(targets))
+        artefact_bytes = session.scalar(select(func.coalesce(func.sum(func.length(Artefact.content)), 0))
+                                        .where(Artefact.job_id.in_(old)))
+        if not dry_run:
+            session.execute(delete(Artefact).where(Artefact.job_id.in_(old)))
+            session.execute(update(Result).where(targets).values(signals=None, pruned_at=utcnow()))
+    return PruneReport(results=count, bytes=int(signal_bytes) + int(artefact_bytes), cutoff=cutoff)

@@ -1,0 +1,130 @@
+"""Scale-out on PostgreSQL under faults: worker processes on several "hosts" (distinct worker names)
+sharing one database, a worker host killed with SIGKILL midway, and the database server itself
+restarted while jobs run.  Every job must succeed, and be stored exactly once."""
+
+import json
+import os
+import signal
+import time
+from collections import Counter
+from pathlib import Path
+
+import httpx
+import pytest
+from sqlalchemy import func, select
+
+from app.store.db import make_engine, session_factory
+from app.store.models import Job, Result
+from tests.databases import private_postgres, throwaway_database
+from tests.service import free_port, spawn, start_server, stop_server
+
+SHORT = {"operation": {"mode": "prescribed"}, "defects": [{"location": "outer"}],
+         "simulation": {"duration": 0.3, "sample_rate": 20000}, "outputs": ["acc_x", "acc_sensor"]}
+
+
+def json_log(path: str) -> list[dict]:
+    """The JSON log lines of a process (BENCH_LOG_FORMAT=json); anything else is skipped."""
+    entries = []
+    for line in Path(path).read_text(errors="replace").splitlines():
+        if line.startswith("{"):
+            entries.append(json.loads(line))
+    return entries
+
+
+def statuses(c: httpx.Client, ids: list[str]) -> Counter:
+    return Counter(c.get(f"/v1/jobs/{i}").json()["status"] for i in ids)
+
+
+def wait_until(condition, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.25)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def test_three_worker_hosts_share_sixty_jobs_and_survive_one_killed_midway(tmp_path):
+    with throwaway_database("postgresql", tmp_path) as url:
+        api, base = start_server(url, "--no-workers", "--no-auth", log_format="json")
+        hosts = {name: spawn("worker", "--name", name, "--concurrency", "1", "--database-url", url, log_format="json")
+                 for name in ("host-a", "host-b", "host-c")}
+        engine = make_engine(url)
+        factory = session_factory(engine)
+        try:
+            with httpx.Client(base_url=base, timeout=30) as c:
+                ids = [c.post("/v1/jobs", json={"scenario": SHORT, "tags": ["scale-out"]}).json()["id"]
+                       for _ in range(60)]
+
+                def host_b_busy_after_a_third() -> bool:
+                    with factory() as session:
+                        done = session.scalar(select(func.count()).select_from(Job).where(Job.status == "succeeded"))
+                        running_b = session.scalar(select(func.count()).select_from(Job).where(
+                            Job.status == "running", Job.worker_id.like("host-b:%")))
+                    return done >= 20 and running_b == 1
+
+                wait_until(host_b_busy_after_a_third, 300, "host-b to run a job after 20 jobs succeeded")
+                os.killpg(hosts["host-b"].pid, signal.SIGKILL)  # the whole host: supervisor and worker
+                with factory() as session:
+                    killed = session.scalar(select(Job.id).where(Job.status == "running",
+                                                                 Job.worker_id.like("host-b:%")))
+                hosts["host-b"].wait(timeout=10)
+                wait_until(lambda: statuses(c, ids)["succeeded"] == 60, 300, "all 60 jobs to succeed")
+                workers = {w["host"]: w for w in c.get("/v1/workers").json()}
+                metrics = c.get("/metrics").text
+            with factory() as session:
+                jobs = session.scalars(select(Job).where(Job.id.in_(ids))).all()
+                results = session.scalar(select(func.count()).select_from(Result).where(Result.job_id.in_(ids)))
+            assert results == 60
+            by_host = Counter(job.worker_id.split(":")[0] for job in jobs)
+            assert set(by_host) == {"host-a", "host-b", "host-c"} and sum(by_host.values()) == 60
+            attempts = {job.id: job.attempts for job in jobs}
+            assert attempts[killed] == 2 and max(attempts.values()) <= 2
+            # The killed host's job was finished elsewhere.
+            assert next(job for job in jobs if job.id == killed).worker_id.split(":")[0] != "host-b"
+            # Exactly once: the surviving workers' logs report each job succeeded once, none lost.
+            finished = [e for name in ("host-a", "host-c") for e in json_log(hosts[name].log_path)
+                        if e.get("message", "").startswith("job ") and "status" in e]
+            assert Counter(e["status"] for e in finished) == {"succeeded": by_host["host-a"] + by_host["host-c"]}
+            assert len({e["job_id"] for e in finished}) == len(finished)
+            assert workers["host-b"]["state"] == "silent"
+            assert {workers[h]["state"] for h in ("host-a", "host-c")} <= {"idle", "busy"}
+            assert 'bench_workers{state="silent"} 1' in metrics and 'bench_jobs{status="succeeded"} 60' in metrics
+            requests = [e for e in json_log(api.log_path) if e.get("logger") == "bench.api"]
+            assert requests and all({"method", "path", "status", "ms"} <= set(e) for e in requests)
+        finally:
+            engine.dispose()
+            for name, proc in hosts.items():
+                if proc.poll() is None:
+                    os.killpg(proc.pid, signal.SIGTERM)
+                    proc.wait(timeout=90)
+            stop_server(api)
+
+
+def test_the_service_rides_out_a_postgresql_restart(tmp_path):
+    with private_postgres(free_port()) as server, throwaway_database("postgresql", tmp_path, server.admin_url) as url:
+        api, base = start_server(url, "--workers", "2", "--no-auth")
+        engine = make_engine(url)
+        try:
+            with httpx.Client(base_url=base, timeout=30) as c:
+                ids = [c.post("/v1/jobs", json={"scenario": {**SHORT, "simulation": {"duration": 1.0}}}).json()["id"]
+                       for _ in range(12)]
+                wait_until(lambda: statuses(c, ids)["succeeded"] >= 2, 180, "two jobs to succeed")
+                engine.dispose()
+                server.stop("fast")  # every connection is cut
+                down = c.get(f"/v1/jobs/{ids[0]}")
+                assert down.status_code == 503 and down.headers["content-type"] == "application/problem+json"
+                assert "Retry-After" in down.headers and c.get("/healthz").status_code == 503
+                time.sleep(4)  # longer than the 3 s lease: running jobs' leases expire meanwhile
+                server.start()
+                wait_until(lambda: c.get("/healthz").status_code == 200, 60, "the API to reconnect")
+                wait_until(lambda: statuses(c, ids)["succeeded"] == 12, 300, "all 12 jobs to succeed")
+            factory = session_factory(engine)
+            with factory() as session:
+                assert session.scalar(select(func.count()).select_from(Result).where(Result.job_id.in_(ids))) == 12
+                assert all(j.attempts <= 2 for j in session.scalars(select(Job).where(Job.id.in_(ids))))
+            # The outage was met and ridden out, not missed: the workers said so.
+            assert "database unavailable" in Path(api.log_path).read_text(errors="replace")
+        finally:
+            engine.dispose()
+            stop_server(api)
