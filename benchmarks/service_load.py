@@ -76,15 +76,16 @@ def service(url: str, workers: int):
         proc.wait(timeout=90)
 
 
-def wait_all(client: httpx.Client, ids: list[str], timeout: float = 900) -> None:
+def wait_all(client: httpx.Client, tag: str, count: int, timeout: float = 900) -> None:
+    """Wait until the ``count`` jobs tagged ``tag`` have finished: one list request every 0.5 s
+    (polling each job would load the machine the workers need)."""
     deadline = time.monotonic() + timeout
-    pending = list(ids)
-    while pending and time.monotonic() < deadline:
-        pending = [i for i in pending if client.get(f"/v1/jobs/{i}").json()["status"] not in
-                   ("succeeded", "failed", "cancelled")]
-        time.sleep(0.2)
-    if pending:
-        raise RuntimeError(f"{len(pending)} jobs unfinished after {timeout} s")
+    while time.monotonic() < deadline:
+        jobs = client.get("/v1/jobs", params={"tag": tag, "limit": 500}).json()["jobs"]
+        if sum(j["status"] in ("succeeded", "failed", "cancelled") for j in jobs) == count:
+            return
+        time.sleep(0.5)
+    raise RuntimeError(f"jobs tagged {tag} unfinished after {timeout} s")
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -132,8 +133,8 @@ async def mixed_load(base: str, finished: list[str], requests: int, concurrency:
 def run_load(args) -> None:
     with database(args.database) as url, service(url, workers=1) as base:
         with httpx.Client(base_url=base, timeout=60) as c:
-            finished = [c.post("/v1/jobs", json={"scenario": CASE_A}).json()["id"] for _ in range(8)]
-            wait_all(c, finished)
+            finished = [c.post("/v1/jobs", json={"scenario": CASE_A, "tags": ["seed"]}).json()["id"] for _ in range(8)]
+            wait_all(c, "seed", len(finished))
         latencies, codes, wall = asyncio.run(mixed_load(base, finished, args.requests, args.concurrency))
     every = [t for values in latencies.values() for t in values]
     print(f"{args.requests} requests, {args.concurrency} concurrent, {args.database}, 1 worker: "
@@ -153,8 +154,9 @@ def run_throughput(args) -> None:
         for workers in (1, 2):
             with database(kind) as url, service(url, workers) as base, httpx.Client(base_url=base, timeout=60) as c:
                 started = time.perf_counter()
-                ids = [c.post("/v1/jobs", json={"scenario": CASE_A}).json()["id"] for _ in range(args.jobs)]
-                wait_all(c, ids)
+                ids = [c.post("/v1/jobs", json={"scenario": CASE_A, "tags": ["run"]}).json()["id"]
+                       for _ in range(args.jobs)]
+                wait_all(c, "run", len(ids))
                 wall = time.perf_counter() - started
                 assert all(c.get(f"/v1/jobs/{i}").json()["status"] == "succeeded" for i in ids)
             print(f"| {kind} | {workers} | {args.jobs} | {wall:.1f} | {60 * args.jobs / wall:.1f} |", flush=True)

@@ -8,7 +8,7 @@ gets the same from its BEGIN IMMEDIATE write lock.
 from alembic import context
 
 from app.core.config import get_settings
-from app.store.db import make_engine
+from app.store.db import WRITE, make_engine
 from app.store.models import Base
 
 MIGRATION_LOCK = 0x62656E6368  # "bench": the advisory lock key of migrations
@@ -25,6 +25,7 @@ def run_migrations_offline() -> None:
 def run_migrations_online() -> None:
     engine = make_engine(url)
     with engine.connect() as connection:
+        connection = connection.execution_options(**WRITE)
         context.configure(connection=connection, target_metadata=Base.metadata, render_as_batch=True)
         with context.begin_transaction():
             if connection.dialect.name == "postgresql":

@@ -6,7 +6,7 @@ import logging
 import time
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI
 
 from app import __version__
 from app.api import problems
@@ -15,6 +15,31 @@ from app.store.db import make_engine, session_factory
 from app.store.migrate import upgrade
 
 request_log = logging.getLogger("bench.api")
+
+
+class RequestLog:
+    """Log each request (method, path, status, milliseconds) once it is answered.  Plain ASGI:
+    Starlette's BaseHTTPMiddleware costs a task and a stream per request."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        started, status = time.perf_counter(), {"code": 500}
+
+        async def sending(message):
+            if message["type"] == "http.response.start":
+                status["code"] = message["status"]
+            await send(message)
+
+        try:
+            await self.app(scope, receive, sending)
+        finally:
+            request_log.info("request", extra={"method": scope["method"], "path": scope["path"],
+                                               "status": status["code"],
+                                               "ms": round(1000 * (time.perf_counter() - started), 1)})
 
 
 def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> FastAPI:
@@ -35,14 +60,7 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> Fa
     app = FastAPI(title="Virtual bearing test bench", version=__version__, lifespan=lifespan,
                   description="Submit bench scenarios, follow their jobs, download signals, results and reports.")
     app.state.auth = auth
-
-    @app.middleware("http")
-    async def log_request(request: Request, call_next):
-        started = time.perf_counter()
-        response = await call_next(request)
-        request_log.info("request", extra={"method": request.method, "path": request.url.path, "status": response.status_code,
-                                "ms": round(1000 * (time.perf_counter() - started), 1)})
-        return response
+    app.add_middleware(RequestLog)
 
     problems.install(app)
     problems.install_openapi(app)

@@ -149,21 +149,20 @@ def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> No
         return
     log.info("worker started", extra={"worker_id": worker_id})
     done, last_seen = 0, 0.0
-    delay = 0.1
+
+    def next_job():
+        nonlocal last_seen
+        if time.monotonic() - last_seen > HEARTBEAT_SECONDS:
+            registry.seen(factory, worker_id, None, done)
+            last_seen = time.monotonic()
+        queue.rescue_expired(factory)
+        return queue.claim(factory, worker_id, settings.lease_seconds)
+
     while not stopping() and done < max_jobs:
         try:
-            if time.monotonic() - last_seen > HEARTBEAT_SECONDS:
-                registry.seen(factory, worker_id, None, done)
-                last_seen = time.monotonic()
-            queue.rescue_expired(factory)
-            job = queue.claim(factory, worker_id, settings.lease_seconds)
-            delay = 0.1
-        except DATABASE_UNAVAILABLE as exc:
-            log.warning("database unavailable (%s); retrying in %.1f s", str(exc).splitlines()[0][:200], delay,
-                        extra={"worker_id": worker_id})
-            time.sleep(delay)
-            delay = min(2 * delay, 5.0)
-            continue
+            job = persist(next_job, "claim", stopping)
+        except DATABASE_UNAVAILABLE:
+            break  # stopping while the database is away
         if job is None:
             time.sleep(IDLE_SLEEP)
             continue

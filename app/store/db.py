@@ -1,8 +1,10 @@
 """Database engine and write transactions, SQLite and PostgreSQL alike.
 
-SQLite: WAL journal, a busy timeout, foreign keys, and every transaction begun with
-``BEGIN IMMEDIATE``: a deferred transaction that reads first and writes later fails with
-"database is locked" the moment another writer holds the lock, whatever the timeout.
+SQLite: WAL journal, a busy timeout, foreign keys, and every write transaction (``transaction()``)
+begun with ``BEGIN IMMEDIATE``: a deferred transaction that reads first and writes later fails with
+"database is locked" the moment another writer holds the lock, whatever the timeout.  Reads begin
+a deferred transaction: in WAL mode they neither wait for the writer nor hold it up (with
+``BEGIN IMMEDIATE`` for reads too, every status request queued behind every write).
 """
 
 from __future__ import annotations
@@ -15,16 +17,25 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 BUSY_TIMEOUT_MS = 30_000
+WRITE = {"bench_write": True}  # execution option of a connection that will write
+# Connections kept open: the API's thread pool (40 threads) would otherwise open and close overflow
+# connections by the hundred per second under load (and on SQLite re-run the PRAGMAs each time).
+POOL = {"pool_size": 20, "max_overflow": 20}
 
 
 def make_engine(url: str) -> Engine:
     """An engine for ``url``; a SQLite file's folder is created if missing."""
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True)
-    if parsed.database and parsed.database != ":memory:":
+        # No pool_pre_ping (a round trip per checkout, 12 % of a status request): after a server
+        # restart the first statement on a dead connection fails (503 / a worker retry), and that
+        # failure invalidates every older connection of the pool at once.
+        return create_engine(url, **POOL)
+    in_memory = not parsed.database or parsed.database == ":memory:"
+    if not in_memory:
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-    engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000, "isolation_level": None})
+    engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000, "isolation_level": None},
+                           **({} if in_memory else POOL))
 
     @event.listens_for(engine, "connect")
     def _configure(dbapi_connection, _record):
@@ -36,9 +47,10 @@ def make_engine(url: str) -> Engine:
         cursor.close()
 
     @event.listens_for(engine, "begin")
-    def _begin_immediate(connection):
+    def _begin(connection):
         # The driver's own transaction handling is off (isolation_level=None); begin here.
-        connection.exec_driver_sql("BEGIN IMMEDIATE")
+        writes = connection.get_execution_options().get("bench_write", False)
+        connection.exec_driver_sql("BEGIN IMMEDIATE" if writes else "BEGIN")
 
     return engine
 
@@ -49,6 +61,7 @@ def session_factory(engine: Engine) -> sessionmaker[Session]:
 
 @contextmanager
 def transaction(factory: sessionmaker[Session]):
-    """A session whose work commits on success and rolls back on any error."""
+    """A session for writing, whose work commits on success and rolls back on any error."""
     with factory() as session, session.begin():
+        session.connection(execution_options=WRITE)  # before the first statement: BEGIN IMMEDIATE
         yield session
