@@ -261,6 +261,51 @@ def cmd_worker(args: argparse.Namespace) -> None:
     supervise(url, args.concurrency, args.max_jobs, args.name)
 
 
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from tqdm import tqdm
+
+    from app.core.config import get_settings
+    from app.engine import SimulationError
+    from app.sweeps.dataset import DatasetError
+    from app.sweeps.local import run_sweep
+    from app.sweeps.models import SweepInvalid, SweepRequest
+
+    try:
+        text = sys.stdin.read() if args.sweep == "-" else Path(args.sweep).read_text()
+        request = SweepRequest.model_validate(json.loads(text))
+    except OSError as exc:
+        raise CliError(f"cannot read sweep {args.sweep}: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise CliError(f"{args.sweep} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except ValidationError as exc:
+        raise CliError(f"invalid sweep: {one_line(exc)}") from None
+    out = Path(args.output)
+    if out.suffix not in (".h5", ".npz"):
+        raise CliError(f"output {out} must end in .h5 or .npz")
+    channels = [c for c in args.channels.split(",") if c and c != "time"] if args.channels else None
+    bar = tqdm(total=100, unit="%", desc="sweep", disable=args.quiet, file=sys.stderr,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
+    try:
+        n = [0]
+
+        def write(tmp):
+            n[0] = run_sweep(request, tmp, out.suffix[1:], processes=args.processes, channels=channels,
+                             max_members=get_settings().max_sweep_members,
+                             progress=lambda f: bar.update(round(100 * f) - bar.n))
+
+        _write_atomically(out, write)
+    except SweepInvalid as exc:
+        raise CliError(f"the sweep was not run: {exc}") from None
+    except DatasetError as exc:
+        raise CliError(str(exc)) from None
+    except SimulationError as exc:
+        raise CliError(f"a member failed: {exc}", EXIT_FAILED) from None
+    finally:
+        bar.close()
+    if not args.quiet:
+        print(f"wrote {out}: {n[0]} members", file=sys.stderr)
+
+
 def cmd_prune(args: argparse.Namespace) -> None:
     from app.core.config import get_settings
     from app.jobs.retention import prune
@@ -316,11 +361,13 @@ def cmd_submit(args: argparse.Namespace) -> None:
                 return
             bar = tqdm(total=100, unit="%", desc=job["id"][:8], disable=args.quiet, file=sys.stderr,
                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
-            while job["status"] in ("queued", "running"):
+            while True:  # a cached result is finished already at submission
+                bar.update(round(100 * job["progress"]) - bar.n)
+                bar.set_postfix_str(job["status"] + (" (cached)" if job.get("cached_from") else ""))
+                if job["status"] not in ("queued", "running"):
+                    break
                 time.sleep(0.5)
                 job = client.get(f"/v1/jobs/{job['id']}").json()
-                bar.update(round(100 * job["progress"]) - bar.n)
-                bar.set_postfix_str(job["status"])
             bar.close()
             if job["status"] != "succeeded":
                 raise CliError(f"job {job['id']} {job['status']}: {job.get('error') or ''}".strip(), EXIT_FAILED)
@@ -413,6 +460,14 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--admin", action="store_true", help="may cancel any job")
     k.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
     k.set_defaults(func=cmd_keys)
+
+    p = sub.add_parser("sweep", help="run a parameter sweep on this machine into one dataset file")
+    p.add_argument("sweep", help="sweep JSON file (the body of POST /v1/sweeps), or - for standard input")
+    p.add_argument("-o", "--output", required=True, help="dataset file, .h5 or .npz")
+    p.add_argument("--processes", type=int, help="worker processes (default: every core)")
+    p.add_argument("--channels", help="comma-separated channels (default: those every member records)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("prune", help="delete the signals and artefacts of old jobs (their summaries stay)")
     p.add_argument("--older-than-days", type=float, help="default: BENCH_RETENTION_DAYS")

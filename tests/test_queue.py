@@ -49,9 +49,14 @@ def test_hosts_starting_together_migrate_one_after_the_other(database_url):
     # An API and worker hosts starting at once each migrate on start.
     with multiprocessing.get_context("spawn").Pool(4) as pool:
         pool.map(upgrade, [database_url] * 4)
+    from alembic.script import ScriptDirectory
+
+    from app.store.migrate import alembic_config
+
+    head = ScriptDirectory.from_config(alembic_config(database_url)).get_current_head()
     engine = make_engine(database_url)
     with engine.connect() as connection:
-        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == ["0002"]
+        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == [head]
     engine.dispose()
 
 

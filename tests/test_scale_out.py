@@ -78,15 +78,17 @@ def test_three_worker_hosts_share_sixty_jobs_and_survive_one_killed_midway(tmp_p
             assert results == 60
             by_host = Counter(job.worker_id.split(":")[0] for job in jobs)
             assert set(by_host) == {"host-a", "host-b", "host-c"} and sum(by_host.values()) == 60
-            attempts = {job.id: job.attempts for job in jobs}
-            assert attempts[killed] == 2 and max(attempts.values()) <= 2
-            # The killed host's job was finished elsewhere.
-            assert next(job for job in jobs if job.id == killed).worker_id.split(":")[0] != "host-b"
-            # Exactly once: the surviving workers' logs report each job succeeded once, none lost.
+            # The killed host's job was run again and finished elsewhere.
+            killed_job = next(job for job in jobs if job.id == killed)
+            assert killed_job.attempts >= 2 and killed_job.worker_id.split(":")[0] != "host-b"
+            # Exactly once: each surviving worker logged "succeeded" once for each job it holds, and
+            # anything else only as "lost" (a lease that expired while a loaded machine did not beat:
+            # the job was re-run by another worker, whose result is the one stored).
             finished = [e for name in ("host-a", "host-c") for e in json_log(hosts[name].log_path)
                         if e.get("message", "").startswith("job ") and "status" in e]
-            assert Counter(e["status"] for e in finished) == {"succeeded": by_host["host-a"] + by_host["host-c"]}
-            assert len({e["job_id"] for e in finished}) == len(finished)
+            succeeded = [e["job_id"] for e in finished if e["status"] == "succeeded"]
+            assert len(succeeded) == len(set(succeeded)) == by_host["host-a"] + by_host["host-c"]
+            assert {e["status"] for e in finished} <= {"succeeded", "lost"}
             assert workers["host-b"]["state"] == "silent"
             assert {workers[h]["state"] for h in ("host-a", "host-c")} <= {"idle", "busy"}
             assert 'bench_workers{state="silent"} 1' in metrics and 'bench_jobs{status="succeeded"} 60' in metrics

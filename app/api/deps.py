@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import json
+
 from fastapi import Header, Request
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -35,3 +37,23 @@ def get_caller(request: Request, authorization: str | None = Header(None)) -> Ca
     if key is None:
         raise Problem(401, "unknown API key", headers={"WWW-Authenticate": "Bearer"})
     return Caller(id=key.id, name=key.name, admin=key.admin)
+
+
+JSON_TYPES = ("application/json", "application/problem+json")
+
+
+async def read_json_body(request: Request, settings) -> object:
+    """The request body as JSON: 413 over the size limit, 415 for another content type, 400 if not JSON."""
+    declared = request.headers.get("content-length")
+    if declared and declared.isdigit() and int(declared) > settings.max_request_bytes:
+        raise Problem(413, f"the request has {declared} bytes; the limit is {settings.max_request_bytes}")
+    body = await request.body()
+    if len(body) > settings.max_request_bytes:
+        raise Problem(413, f"the request has {len(body)} bytes; the limit is {settings.max_request_bytes}")
+    content_type = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+    if body and content_type not in JSON_TYPES:
+        raise Problem(415, f"the body must be application/json, not {content_type}")
+    try:
+        return json.loads(body or b"{}")
+    except ValueError as exc:
+        raise Problem(400, f"body: not valid JSON ({exc})", [{"field": "body", "message": "not valid JSON"}]) from None

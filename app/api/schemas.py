@@ -22,6 +22,9 @@ class JobRequest(BaseModel):
     priority: StrictInt = Field(0, ge=-100, le=100, description="higher runs first")
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(
         default_factory=list, max_length=20, description="free labels to filter by (at most 20, 100 characters each)")
+    report: bool = Field(True, description="render the PDF report and figures (most of a job's time)")
+    cache: bool = Field(True, description="reuse the stored result of an identical earlier scenario "
+                                          "(same content, seed and engine version)")
 
 
 class JobView(BaseModel):
@@ -34,6 +37,9 @@ class JobView(BaseModel):
     tags: list[str]
     error: str | None
     scenario_hash: str
+    report: bool
+    cached_from: str | None = Field(description="the job whose stored result this one reuses (result cache)")
+    sweep_id: str | None
     created_at: UtcDateTime
     started_at: UtcDateTime | None
     finished_at: UtcDateTime | None
@@ -44,10 +50,13 @@ class JobView(BaseModel):
         base = f"/v1/jobs/{job.id}"
         links = {"self": base, "cancel": f"{base}/cancel"}
         if job.status == "succeeded":
-            links.update(result=f"{base}/result", signals=f"{base}/signals?format=npz", report=f"{base}/report.pdf")
+            links.update(result=f"{base}/result", signals=f"{base}/signals?format=npz")
+            if job.report:
+                links["report"] = f"{base}/report.pdf"
         return cls(id=job.id, status=job.status, progress=job.progress, attempts=job.attempts,
                    max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
-                   scenario_hash=job.scenario_hash, created_at=job.created_at, started_at=job.started_at,
+                   scenario_hash=job.scenario_hash, report=job.report, cached_from=job.cached_from,
+                   sweep_id=job.sweep_id, created_at=job.created_at, started_at=job.started_at,
                    finished_at=job.finished_at, links=links)
 
 
@@ -66,3 +75,32 @@ class WorkerView(BaseModel):
     stopped_at: UtcDateTime | None
     jobs_done: int
     current_job_id: str | None
+
+
+class SweepView(BaseModel):
+    id: str
+    name: str
+    status: str = Field(description="queued, running, succeeded, failed (a member failed) or cancelled")
+    members: int = Field(description="jobs of the sweep (design points x repetitions)")
+    counts: dict[str, int] = Field(description="members by job status")
+    progress: float = Field(description="mean progress of the members, 0 to 1")
+    cached: int = Field(description="members answered from the result cache")
+    created_at: UtcDateTime
+    links: dict[str, str]
+
+    @classmethod
+    def of(cls, status) -> SweepView:
+        sweep = status.sweep
+        base = f"/v1/sweeps/{sweep.id}"
+        return cls(id=sweep.id, name=sweep.name, status=status.status, members=sweep.members,
+                   counts={s: status.counts.get(s, 0) for s in ("queued", "running", "succeeded", "failed", "cancelled")},
+                   progress=status.progress, cached=status.cached, created_at=sweep.created_at,
+                   links={"self": base, "jobs": f"{base}/jobs", "dataset": f"{base}/dataset?format=h5",
+                          "cancel": f"{base}/cancel"})
+
+
+class SweepMemberView(BaseModel):
+    member: int
+    repetition: int
+    values: dict
+    job: JobView

@@ -300,7 +300,7 @@ def update_slip(theta_s, load, p, base, eps_table, in_zone, passes, eps, offsets
             sin_off[j] = math.sin(offset)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)  # heartbeat threads run meanwhile
 def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                     base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows):
     """Advance ``y`` in place by ``n_steps`` RK4 steps of ``h`` s from t = step0 h.

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import tempfile
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,15 +28,24 @@ class JobOutput:
 
 
 def pack_signals(channels: dict[str, np.ndarray], scenario: dict, info: dict) -> bytes:
-    """Compressed NPZ: float32 channels (time in float64), the scenario and provenance as JSON."""
+    """Compressed NPZ: float32 channels (time in float64), the scenario and provenance as JSON.
+
+    Deflate level 1, not ``savez_compressed``'s 6: half the time (0.054 against 0.104 s for 2 s at
+    20 kHz) for 1.4 % more bytes.
+    """
     arrays = {name: (values if name == "time" else values.astype(np.float32)) for name, values in channels.items()}
+    arrays.update(scenario=np.array(json.dumps(scenario)), metadata=np.array(json.dumps(info)))
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays, scenario=np.array(json.dumps(scenario)), metadata=np.array(json.dumps(info)))
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+        for name, values in arrays.items():
+            with archive.open(f"{name}.npy", "w") as entry:
+                np.lib.format.write_array(entry, values, allow_pickle=False)
     return buffer.getvalue()
 
 
-def run_scenario(scenario: dict, progress: Callable[[float], bool | None]) -> JobOutput:
-    """Simulate (``progress`` may stop it), analyse the best vibration channel, render the report.
+def run_scenario(scenario: dict, progress: Callable[[float], bool | None], report: bool = True) -> JobOutput:
+    """Simulate (``progress`` may stop it), analyse the best vibration channel, and render the
+    report and figures if ``report`` (they are most of a job's time: sweeps for datasets skip them).
 
     Raises the engine's errors (SimulationCancelled included) for the worker to record.
     """
@@ -59,12 +69,23 @@ def run_scenario(scenario: dict, progress: Callable[[float], bool | None]) -> Jo
             summary["analysis_error"] = str(exc)
         else:
             summary["analysis"] = {"channel": channel, **analysis.summary()}
-            report = report_for_simulation(result, channel, analysis=analysis)
+        if report and "analysis" in summary:
+            document = report_for_simulation(result, channel, analysis=analysis)
             with tempfile.TemporaryDirectory() as folder:
                 pdf = Path(folder) / "report.pdf"
-                write_pdf(report, pdf)
+                write_pdf(document, pdf)
                 artefacts.append(ArtefactData("report.pdf", "application/pdf", pdf.read_bytes()))
-                for png in write_pngs(report, Path(folder) / "figures"):
+                for png in write_pngs(document, Path(folder) / "figures"):
                     artefacts.append(ArtefactData(f"{png.stem}.png", "image/png", png.read_bytes()))
     return JobOutput(summary=summary, signals=pack_signals(result.channels, result.scenario, result.info()),
                      sample_rate=result.sample_rate, engine_version=result.engine_version, artefacts=artefacts)
+
+
+WARM_UP = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.02, "sample_rate": 10000},
+           "outputs": ["acc_x"]}
+
+
+def warm_up() -> None:
+    """Load the compiled kernels and the analysis code before a worker's first claim: the first
+    job of a fresh process would otherwise pay about 1.4 s for them (measured, 2 s members)."""
+    run_scenario(WARM_UP, lambda fraction: None, report=False)

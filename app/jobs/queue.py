@@ -21,6 +21,7 @@ from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.jobs import cache
 from app.scenario.models import Scenario
 from app.store.db import transaction
 from app.store.models import Artefact, Job, Result
@@ -39,19 +40,41 @@ def utcnow() -> datetime:
     return datetime.now(UTC).replace(tzinfo=None)
 
 
-def request_hash(scenario: Scenario, priority: int, tags: list[str]) -> str:
-    body = json.dumps({"scenario": scenario.canonical_json(), "priority": priority, "tags": sorted(tags)})
+def request_hash(scenario: Scenario, priority: int, tags: list[str], report: bool = True) -> str:
+    body = json.dumps({"scenario": scenario.canonical_json(), "priority": priority, "tags": sorted(tags),
+                       "report": report})
     return hashlib.sha256(body.encode()).hexdigest()
 
 
+def new_job(scenario: Scenario, *, priority: int = 0, tags: list[str] = (), owner_id: str | None = None,
+            max_attempts: int = 3, report: bool = True, idempotency_key: str | None = None,
+            digest: str | None = None, sweep_id: str | None = None, now: datetime | None = None) -> Job:
+    """A queued job (not yet added to a session)."""
+    return Job(id=uuid.uuid4().hex, status="queued", priority=priority, scenario=scenario.canonical_json(),
+               scenario_hash=scenario.content_hash(), tags=json.dumps(list(tags)), owner_id=owner_id,
+               idempotency_key=idempotency_key, request_hash=digest, attempts=0, max_attempts=max_attempts,
+               progress=0.0, cancel_requested=False, created_at=now or utcnow(), report=report,
+               sweep_id=sweep_id)
+
+
+def add_job(session: Session, job: Job, reuse: bool = True) -> None:
+    """Add a new job; with ``reuse``, an identical earlier result makes it succeeded at once."""
+    session.add(job)
+    session.flush()
+    if reuse:
+        from app.engine import ENGINE_VERSION
+
+        cache.reuse(session, job, ENGINE_VERSION, job.created_at)
+
+
 def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int = 0, tags: list[str] = (),
-           owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = 3
-           ) -> tuple[Job, bool]:
+           owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = 3,
+           report: bool = True, reuse: bool = True) -> tuple[Job, bool]:
     """Queue a job; returns (job, created).  A repeated ``idempotency_key`` of the same owner
     returns the first job if the request is the same, and raises :class:`IdempotencyConflict`
-    if it differs."""
+    if it differs.  With ``reuse`` an identical earlier result is reused (``cached_from``)."""
     tags = list(tags)
-    digest = request_hash(scenario, priority, tags)
+    digest = request_hash(scenario, priority, tags, report)
 
     def existing(session) -> Job | None:
         if idempotency_key is None:
@@ -66,11 +89,9 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
             job = existing(session)
             if job is not None:
                 return job, False
-            job = Job(id=uuid.uuid4().hex, status="queued", priority=priority, scenario=scenario.canonical_json(),
-                      scenario_hash=scenario.content_hash(), tags=json.dumps(tags), owner_id=owner_id,
-                      idempotency_key=idempotency_key, request_hash=digest, attempts=0,
-                      max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=utcnow())
-            session.add(job)
+            job = new_job(scenario, priority=priority, tags=tags, owner_id=owner_id, max_attempts=max_attempts,
+                          report=report, idempotency_key=idempotency_key, digest=digest)
+            add_job(session, job, reuse)
         return job, True
     except IntegrityError:
         # Another request with the same key won the race: it is the job.

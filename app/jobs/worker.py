@@ -95,25 +95,26 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_don
         return persist(call, f"{what} job {job.id}")
 
     try:
-        output = run_scenario(json.loads(job.scenario), progress)
+        output = run_scenario(json.loads(job.scenario), progress, report=job.report)
     except SimulationCancelled:
         finished.set()
+        # Each store returns False when the job is no longer this worker's (its lease was lost to
+        # the rescuer while the machine was too busy to beat): then the job is "lost" here.
         if state["timed_out"]:
-            stored(lambda: queue.fail(factory, job.id, worker_id, f"stopped: the job ran over its wall-time "
-                                      f"limit of {settings.job_time_limit:g} s (BENCH_JOB_TIME_LIMIT)"), "fail")
-            return "failed"
+            limit = f"stopped: the job ran over its wall-time limit of {settings.job_time_limit:g} s"
+            held = stored(lambda: queue.fail(factory, job.id, worker_id, f"{limit} (BENCH_JOB_TIME_LIMIT)"), "fail")
+            return "failed" if held else "lost"
         if stopping():
-            stored(lambda: queue.release(factory, job.id, worker_id), "release")
-            return "queued"
-        stored(lambda: queue.mark_cancelled(factory, job.id, worker_id), "cancel")
-        return "cancelled"
+            held = stored(lambda: queue.release(factory, job.id, worker_id), "release")
+            return "queued" if held else "lost"
+        held = stored(lambda: queue.mark_cancelled(factory, job.id, worker_id), "cancel")
+        return "cancelled" if held else "lost"
     except Exception as exc:  # the job fails, the worker lives on
         finished.set()
         log.warning("job %s failed: %s", job.id, exc, extra={"job_id": job.id, "worker_id": worker_id})
         log.debug("%s", traceback.format_exc())
         error = f"{exc.__class__.__name__}: {exc}"
-        stored(lambda: queue.fail(factory, job.id, worker_id, error), "fail")
-        return "failed"
+        return "failed" if stored(lambda: queue.fail(factory, job.id, worker_id, error), "fail") else "lost"
     finally:
         finished.set()
         heart.join()
@@ -142,6 +143,9 @@ def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> No
         # An orphan (the supervisor died) stops too, rather than run on unsupervised.
         return stop["flag"] or os.getppid() != parent
 
+    from app.jobs.execute import warm_up
+
+    warm_up()
     try:
         persist(lambda: registry.register(factory, worker_id, worker_id.split(":")[0], os.getpid()), "register",
                 stopping)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 
 from sqlalchemy import (
-    Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint, text,
+    Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint, text, true,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -56,6 +56,9 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime())
     started_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures
+    cached_from: Mapped[str | None] = mapped_column(String(32), nullable=True)  # job whose result was reused
+    sweep_id: Mapped[str | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True, index=True)
 
 
 class Result(Base):
@@ -96,3 +99,27 @@ class Worker(Base):
     stopped_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     jobs_done: Mapped[int] = mapped_column(Integer, default=0)
     current_job_id: Mapped[str | None] = mapped_column(String(32), nullable=True)
+
+
+class Sweep(Base):
+    """A parameter sweep: the request it was made from; its members are jobs (``SweepMember``)."""
+
+    __tablename__ = "sweeps"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    name: Mapped[str] = mapped_column(String(200))
+    request: Mapped[str] = mapped_column(Text)  # the SweepRequest as JSON
+    owner_id: Mapped[str | None] = mapped_column(ForeignKey("api_keys.id"), nullable=True)
+    members: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime())
+
+
+class SweepMember(Base):
+    __tablename__ = "sweep_members"
+    __table_args__ = (Index("ix_sweep_members_sweep", "sweep_id", "member", "repetition"),)
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
+    sweep_id: Mapped[str] = mapped_column(ForeignKey("sweeps.id", ondelete="CASCADE"))
+    member: Mapped[int] = mapped_column(Integer)  # index in the design, 0-based
+    repetition: Mapped[int] = mapped_column(Integer)
+    values: Mapped[str] = mapped_column(Text)  # JSON {path: value} of the swept parameters

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.api.deps import Caller, get_caller, get_factory
+from app.api.deps import Caller, get_caller, get_factory, read_json_body
 from app.api.problems import Problem, documented, validation_errors
 from app.api.schemas import JobPage, JobRequest, JobView
 from app.core.config import get_settings
@@ -32,28 +32,13 @@ def _job(factory: Factory, job_id: str) -> Job:
         raise Problem(404, f"no job {job_id}") from None
 
 
-JSON_TYPES = ("application/json", "application/problem+json")
-
-
 @router.post("", status_code=202, response_model=JobView, summary="Submit a scenario",
              responses=documented(400, 413, 415, 422, 429))
 async def submit_job(request: Request, response: Response, factory: Factory = Depends(get_factory),
                      caller: Caller = Depends(get_caller),
                      idempotency_key: str | None = Header(None, max_length=200)) -> JobView:
     settings = get_settings()
-    declared = request.headers.get("content-length")
-    if declared and declared.isdigit() and int(declared) > settings.max_request_bytes:
-        raise Problem(413, f"the request has {declared} bytes; the limit is {settings.max_request_bytes}")
-    body = await request.body()
-    if len(body) > settings.max_request_bytes:
-        raise Problem(413, f"the request has {len(body)} bytes; the limit is {settings.max_request_bytes}")
-    content_type = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
-    if body and content_type not in JSON_TYPES:
-        raise Problem(415, f"the body must be application/json, not {content_type}")
-    try:
-        raw = json.loads(body or b"{}")
-    except ValueError as exc:
-        raise Problem(400, f"body: not valid JSON ({exc})", [{"field": "body", "message": "not valid JSON"}]) from None
+    raw = await read_json_body(request, settings)
     try:
         payload = JobRequest.model_validate(raw)
     except ValidationError as exc:
@@ -82,7 +67,8 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
                                f"{settings.max_queued_per_key})", headers={"Retry-After": "10"})
     try:
         job, _ = queue.submit(factory, scenario, priority=payload.priority, tags=payload.tags, owner_id=caller.id,
-                              idempotency_key=idempotency_key, max_attempts=settings.max_attempts)
+                              idempotency_key=idempotency_key, max_attempts=settings.max_attempts,
+                              report=payload.report, reuse=payload.cache)
     except queue.IdempotencyConflict as exc:
         raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
     return job

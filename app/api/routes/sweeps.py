@@ -1,0 +1,119 @@
+"""/v1/sweeps: parameter sweeps over a base scenario, and their datasets."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+from fastapi import APIRouter, Depends, Query, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
+from pydantic import ValidationError
+from starlette.background import BackgroundTask
+
+from app.api.deps import Caller, get_caller, get_factory, read_json_body
+from app.api.problems import Problem, documented, validation_errors
+from app.api.routes.jobs import Factory
+from app.api.schemas import JobView, SweepMemberView, SweepView
+from app.core.config import get_settings
+from app.jobs import queue
+from app.sweeps import service
+from app.sweeps.dataset import DatasetError, stored_rows, write_dataset
+from app.sweeps.models import SweepInvalid, SweepRequest
+
+router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], responses=documented(401, 503))
+MEDIA = {"h5": "application/x-hdf5", "npz": "application/octet-stream"}
+
+
+def _status(factory: Factory, sweep_id: str) -> service.SweepStatus:
+    try:
+        return service.get(factory, sweep_id)
+    except queue.NotFound:
+        raise Problem(404, f"no sweep {sweep_id}") from None
+
+
+@router.post("", status_code=202, response_model=SweepView, summary="Create a sweep: its members are queued as jobs",
+             responses=documented(400, 413, 415, 422))
+async def create_sweep(request: Request, factory: Factory = Depends(get_factory),
+                       caller: Caller = Depends(get_caller)) -> SweepView:
+    settings = get_settings()
+    raw = await read_json_body(request, settings)
+    try:
+        sweep_request = SweepRequest.model_validate(raw)
+    except ValidationError as exc:
+        errors = validation_errors(exc)
+        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    try:
+        sweep = await run_in_threadpool(service.create, factory, sweep_request, owner_id=caller.id,
+                                        max_members=settings.max_sweep_members, max_attempts=settings.max_attempts)
+    except SweepInvalid as exc:
+        raise Problem(422, f"the sweep was not queued: {exc}", exc.errors) from None
+    return SweepView.of(service.get(factory, sweep.id))
+
+
+@router.get("/{sweep_id}", response_model=SweepView, summary="Aggregate status and progress of a sweep",
+            responses=documented(404))
+def get_sweep(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> SweepView:
+    return SweepView.of(_status(factory, sweep_id))
+
+
+@router.post("/{sweep_id}/cancel", response_model=SweepView, summary="Cancel every unfinished member",
+             responses=documented(403, 404))
+def cancel_sweep(sweep_id: str, factory: Factory = Depends(get_factory),
+                 caller: Caller = Depends(get_caller)) -> SweepView:
+    status = _status(factory, sweep_id)
+    if not caller.admin and status.sweep.owner_id != caller.id:
+        raise Problem(403, "only the sweep's owner or an admin may cancel it")
+    service.cancel(factory, sweep_id)
+    return SweepView.of(service.get(factory, sweep_id))
+
+
+@router.get("/{sweep_id}/jobs", response_model=list[SweepMemberView], summary="The members, in design order",
+            responses=documented(404, 422))
+def sweep_jobs(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$")
+               ) -> list[SweepMemberView]:
+    _status(factory, sweep_id)
+    return [SweepMemberView(member=m.member, repetition=m.repetition, values=json.loads(m.values), job=JobView.of(j))
+            for m, j in service.members(factory, sweep_id, status)]
+
+
+def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels: str | None, attrs: dict,
+                      filename: str) -> FileResponse:
+    """Write the dataset to a temporary file, member by member, and stream it from there."""
+    wanted = [c for c in channels.split(",") if c and c != "time"] if channels else None
+    names, stored_attrs, rows = stored_rows(factory, entries, wanted)
+    attrs = {**stored_attrs, **attrs}
+    fd, path = tempfile.mkstemp(prefix="bench-dataset-", suffix=f".{fmt}")
+    os.close(fd)
+    try:
+        write_dataset(path, fmt, rows, len(entries), names, attrs)
+    except DatasetError as exc:
+        os.unlink(path)
+        raise Problem(409, str(exc)) from None
+    except BaseException:
+        os.unlink(path)
+        raise
+    return FileResponse(path, media_type=MEDIA[fmt], filename=filename, background=BackgroundTask(os.unlink, path))
+
+
+@router.get("/{sweep_id}/dataset", summary="Every member's signals with a label table, as one HDF5 or NPZ file",
+            responses={200: {"content": {MEDIA["h5"]: {}, MEDIA["npz"]: {}}}, **documented(404, 409, 422)})
+def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+                  format: str = Query("h5", pattern="^(h5|npz)$"), channels: str | None = None,
+                  partial: bool = Query(False, description="export the succeeded members of an unfinished sweep")):
+    status = _status(factory, sweep_id)
+    unfinished = status.counts.get("queued", 0) + status.counts.get("running", 0)
+    if unfinished and not partial:
+        raise Problem(409, f"{unfinished} of {status.sweep.members} members have not finished; wait, or ask for "
+                           f"partial=true")
+    entries = [(job, m.member, m.repetition, json.loads(m.values))
+               for m, job in service.members(factory, sweep_id, "succeeded")]
+    if not entries:
+        raise Problem(409, f"sweep {sweep_id} has no succeeded member yet")
+    known = set(json.loads(entries[0][0].scenario)["outputs"])
+    if channels and (unknown := [c for c in channels.split(",") if c and c != "time" and c not in known]):
+        raise Problem(422, f"channels: unknown {', '.join(unknown)}", [{"field": "channels", "message": "unknown"}])
+    attrs = {"sweep_id": sweep_id, "sweep": status.sweep.request}
+    return _dataset_response(factory, entries, format, channels, attrs, f"sweep-{sweep_id}.{format}")

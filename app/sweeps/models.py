@@ -1,0 +1,162 @@
+"""The sweep request (``POST /v1/sweeps``, ``bench sweep``) and its expansion into member scenarios."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+from dataclasses import dataclass
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints, ValidationError, model_validator
+
+from app.scenario.errors import field_path
+from app.scenario.models import Scenario
+from app.sweeps import design
+
+Value = Union[float, str, bool]  # what a parameter may take: a number, a designation, a shape
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Range(_Model):
+    start: float = Field(description="first value (the lower bound for latin_hypercube and random)")
+    stop: float = Field(description="last value (the upper bound)")
+    num: int | None = Field(None, ge=2, le=10_000, description="points of a factorial design, start and stop included")
+    scale: Literal["linear", "log"] = Field("linear", description="log: geometric spacing / log-uniform draws")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Range:
+        if not self.stop > self.start:
+            raise ValueError(f"stop ({self.stop:g}) must be greater than start ({self.start:g})")
+        if self.scale == "log" and self.start <= 0:
+            raise ValueError("a log range must be positive")
+        return self
+
+
+class Parameter(_Model):
+    path: str = Field(description="field of the scenario, e.g. defects[0].width, operation.speed_hz")
+    values: list[Value] | None = Field(None, min_length=1, max_length=10_000, description="the values to take")
+    range: Range | None = Field(None, description="or a numeric range")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Parameter:
+        design.parse_path(self.path)  # raises ValueError naming the path
+        if (self.values is None) == (self.range is None):
+            raise ValueError("give either values or range")
+        return self
+
+
+class Design(_Model):
+    type: Literal["factorial", "latin_hypercube", "random"] = "factorial"
+    samples: int | None = Field(None, ge=1, le=100_000, description="members of a latin_hypercube or random design")
+    seed: int = Field(0, ge=0, lt=2**63, description="seed of the design and of the members' simulation seeds")
+
+    @model_validator(mode="after")
+    def _samples(self) -> Design:
+        if self.type != "factorial" and self.samples is None:
+            raise ValueError(f"a {self.type} design needs samples")
+        if self.type == "factorial" and self.samples is not None:
+            raise ValueError("a factorial design takes every combination: samples does not apply")
+        return self
+
+
+class SweepRequest(_Model):
+    name: str = Field("", max_length=200)
+    base: dict = Field(default_factory=dict, description="the scenario every member starts from")
+    parameters: list[Parameter] = Field(min_length=1, max_length=20)
+    design: Design = Field(default_factory=Design)
+    repetitions: int = Field(1, ge=1, le=1000, description="runs of each member, each with its own seed")
+    report: bool = Field(False, description="render the PDF report and figures of every member")
+    priority: StrictInt = Field(0, ge=-100, le=100)
+    tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(default_factory=list,
+                                                                                         max_length=20)
+
+    @model_validator(mode="after")
+    def _factorial_ranges(self) -> SweepRequest:
+        for i, p in enumerate(self.parameters):
+            if self.design.type == "factorial" and p.range is not None and p.range.num is None:
+                raise ValueError(f"parameters[{i}] ({p.path}): a factorial design needs range.num")
+        paths = [p.path for p in self.parameters]
+        if len(set(paths)) != len(paths):
+            raise ValueError("each path may appear once")
+        return self
+
+
+@dataclass(frozen=True)
+class Member:
+    index: int  # position in the design, 0-based
+    repetition: int
+    values: dict  # path -> value
+    scenario: Scenario
+
+
+class SweepInvalid(ValueError):
+    """A member scenario is invalid; ``errors`` name the member and the field."""
+
+    def __init__(self, errors: list[dict]):
+        super().__init__("; ".join(f"{e['field']}: {e['message']}" for e in errors))
+        self.errors = errors
+
+
+def design_values(request: SweepRequest) -> list[dict]:
+    """The design: one {path: value} per member, before repetitions."""
+    params = request.parameters
+    if request.design.type == "factorial":
+        axes = []
+        for p in params:
+            if p.values is not None:
+                axes.append(list(p.values))
+            else:
+                points = design.factorial_points(p.range.start, p.range.stop, p.range.num, p.range.scale == "log")
+                axes.append([float(v) for v in points])
+        return [dict(zip([p.path for p in params], combo)) for combo in itertools.product(*axes)]
+    u = design.unit_design(request.design.type, len(params), request.design.samples, request.design.seed)
+    members = [{} for _ in range(request.design.samples)]
+    for j, p in enumerate(params):
+        if p.values is not None:
+            # Stratum k of n picks entry floor(u * len(values)): each entry equally often (within one).
+            picks = np.minimum((u[:, j] * len(p.values)).astype(int), len(p.values) - 1)
+            column = [p.values[k] for k in picks]
+        else:
+            column = [float(v) for v in design.from_unit(u[:, j], p.range.start, p.range.stop, p.range.scale == "log")]
+        for member, value in zip(members, column):
+            member[p.path] = value
+    return members
+
+
+def expand(request: SweepRequest, max_members: int) -> list[Member]:
+    """Every member scenario, validated; raises :class:`SweepInvalid` naming each bad combination
+    (and nothing is queued), or ValueError when the sweep is too large."""
+    values = design_values(request)
+    total = len(values) * request.repetitions
+    if total > max_members:
+        raise SweepInvalid([{"field": "parameters", "message": f"the sweep has {total} members "
+                             f"({len(values)} x {request.repetitions} repetitions); the limit is {max_members}"}])
+    members, errors = [], []
+    for index, point in enumerate(values):
+        for repetition in range(request.repetitions):
+            document = copy.deepcopy(request.base)
+            try:
+                for path, value in point.items():
+                    design.set_path(document, path, value)
+                document.setdefault("simulation", {})
+                document["simulation"]["seed"] = design.member_seed(request.design.seed, index, repetition)
+                scenario = Scenario.model_validate(document)
+            except ValueError as exc:  # a path the base cannot take, or the scenario's own checks
+                combination = ", ".join(f"{k}={v!r}" for k, v in point.items())
+                if isinstance(exc, ValidationError):
+                    for e in exc.errors():
+                        errors.append({"field": f"members[{index}]", "message": f"({combination}) "
+                                       f"{field_path(tuple(e['loc']))}: {e['msg']}"})
+                else:
+                    errors.append({"field": f"members[{index}]", "message": f"({combination}) {exc}"})
+                break
+            members.append(Member(index, repetition, point, scenario))
+        if len(errors) >= 20:
+            break
+    if errors:
+        raise SweepInvalid(errors)
+    return members

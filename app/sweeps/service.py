@@ -1,0 +1,87 @@
+"""Sweeps in the database: create one (every member validated first, then all its jobs in one
+transaction), follow it, cancel it, list its members."""
+
+from __future__ import annotations
+
+import json
+import uuid
+from dataclasses import dataclass
+
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.jobs import queue
+from app.store.db import transaction
+from app.store.models import Job, Sweep, SweepMember
+from app.sweeps.models import SweepRequest, expand
+
+FINISHED = ("succeeded", "failed", "cancelled")
+
+
+def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: str | None, max_members: int,
+           max_attempts: int) -> Sweep:
+    """Expand and validate ``request``, then queue every member; raises SweepInvalid (nothing queued)."""
+    members = expand(request, max_members)
+    now = queue.utcnow()
+    sweep = Sweep(id=uuid.uuid4().hex, name=request.name, request=request.model_dump_json(), owner_id=owner_id,
+                  members=len(members), created_at=now)
+    with transaction(factory) as session:
+        session.add(sweep)
+        session.flush()
+        for m in members:
+            job = queue.new_job(m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
+                                max_attempts=max_attempts, report=request.report, sweep_id=sweep.id, now=now)
+            queue.add_job(session, job, reuse=True)
+            session.add(SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
+                                    values=json.dumps(m.values)))
+    return sweep
+
+
+@dataclass(frozen=True)
+class SweepStatus:
+    sweep: Sweep
+    counts: dict[str, int]  # jobs by status
+    progress: float  # mean progress of the members, 0..1
+    cached: int  # members answered from the result cache
+
+    @property
+    def status(self) -> str:
+        """running until every member has finished; then succeeded, failed (any member failed) or
+        cancelled (any cancelled, none failed)."""
+        if sum(self.counts.get(s, 0) for s in FINISHED) < self.sweep.members:
+            return "queued" if self.counts.get("queued", 0) == self.sweep.members else "running"
+        if self.counts.get("failed"):
+            return "failed"
+        return "cancelled" if self.counts.get("cancelled") else "succeeded"
+
+
+def get(factory: sessionmaker[Session], sweep_id: str) -> SweepStatus:
+    with factory() as session:
+        sweep = session.get(Sweep, sweep_id)
+        if sweep is None:
+            raise queue.NotFound(sweep_id)
+        counts = dict(session.execute(select(Job.status, func.count()).where(Job.sweep_id == sweep_id)
+                                      .group_by(Job.status)).all())
+        progress, cached = session.execute(select(func.coalesce(func.avg(Job.progress), 0.0),
+                                                  func.count(Job.cached_from)).where(Job.sweep_id == sweep_id)).one()
+    return SweepStatus(sweep, counts, float(progress), int(cached))
+
+
+def cancel(factory: sessionmaker[Session], sweep_id: str) -> None:
+    """Cancel every queued member at once and ask the workers of running ones to stop."""
+    get(factory, sweep_id)  # NotFound
+    with transaction(factory) as session:
+        session.execute(update(Job).where(Job.sweep_id == sweep_id, Job.status == "queued")
+                        .values(status="cancelled", finished_at=queue.utcnow()))
+        session.execute(update(Job).where(Job.sweep_id == sweep_id, Job.status == "running")
+                        .values(cancel_requested=True))
+
+
+def members(factory: sessionmaker[Session], sweep_id: str, status: str | None = None) -> list[tuple[SweepMember, Job]]:
+    """The members with their jobs, in design order."""
+    query = (select(SweepMember, Job).join(Job, Job.id == SweepMember.job_id).where(SweepMember.sweep_id == sweep_id)
+             .order_by(SweepMember.member, SweepMember.repetition))
+    if status:
+        query = query.where(Job.status == status)
+    with factory() as session:
+        return [(m, j) for m, j in session.execute(query).all()]

@@ -1,0 +1,121 @@
+"""Sweeps, datasets and the result cache through the real service (SQLite and PostgreSQL)."""
+
+import io
+import json
+import time
+
+import h5py
+import httpx
+import numpy as np
+import pytest
+
+from app.sweeps.models import SweepRequest, expand
+from tests.databases import DATABASES, throwaway_database
+from tests.helpers import EXAMPLES
+from tests.service import start_server, stop_server, wait_for
+
+SWEEP = json.loads((EXAMPLES / "sweeps" / "outer_width_speed.json").read_text())
+
+
+@pytest.fixture(scope="module", params=DATABASES)
+def base(request, tmp_path_factory):
+    with throwaway_database(request.param, tmp_path_factory.mktemp("sweeps")) as url:
+        proc, address = start_server(url, "--workers", "2", "--no-auth")
+        yield address
+        stop_server(proc)
+
+
+def wait_sweep(c: httpx.Client, sweep_id: str, timeout: float = 300) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        view = c.get(f"/v1/sweeps/{sweep_id}").json()
+        if view["status"] not in ("queued", "running"):
+            return view
+        time.sleep(0.3)
+    pytest.fail(f"sweep {sweep_id} unfinished after {timeout} s: {view}")
+
+
+def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base):
+    with httpx.Client(base_url=base, timeout=60) as c:
+        created = c.post("/v1/sweeps", json=SWEEP)
+        assert created.status_code == 202, created.text
+        view = created.json()
+        assert view["members"] == 9 and sum(view["counts"].values()) == 9
+        early = c.get(f"/v1/sweeps/{view['id']}/dataset")
+        if wait_sweep(c, view["id"])["status"] != "succeeded":
+            pytest.fail(c.get(f"/v1/sweeps/{view['id']}/jobs").text)
+        assert early.status_code in (200, 409)  # 409 while members were unfinished
+        done = c.get(f"/v1/sweeps/{view['id']}").json()
+        assert done["progress"] == 1.0 and done["counts"]["succeeded"] == 9
+        members = c.get(f"/v1/sweeps/{view['id']}/jobs").json()
+        assert [m["member"] for m in members] == list(range(9))
+        assert all(m["job"]["sweep_id"] == view["id"] and not m["job"]["report"] for m in members)
+        h5 = c.get(f"/v1/sweeps/{view['id']}/dataset", params={"format": "h5", "channels": "acc_sensor"})
+        assert h5.status_code == 200 and h5.headers["content-type"] == "application/x-hdf5"
+        npz = c.get(f"/v1/sweeps/{view['id']}/dataset", params={"format": "npz"})
+        assert c.get(f"/v1/sweeps/{view['id']}/dataset", params={"channels": "nope"}).status_code == 422
+        one = c.get(f"/v1/jobs/{members[4]['job']['id']}/signals", params={"channels": "acc_sensor"})
+        assert c.get(f"/v1/jobs/{members[4]['job']['id']}/report.pdf").status_code == 404  # report: false
+    with h5py.File(io.BytesIO(h5.content)) as f:
+        assert set(f["signals"]) == {"acc_sensor"} and f["signals/acc_sensor"].shape == (9, 10000)
+        rows = {k: f[f"labels/{k}"][:] for k in ("job_id", "width", "speed_hz", "seed", "location")}
+        assert f.attrs["sample_rate"] == 20000 and json.loads(f.attrs["sweep"])["name"] == SWEEP["name"]
+        with np.load(io.BytesIO(one.content)) as stored:
+            assert np.array_equal(f["signals/acc_sensor"][4], stored["acc_sensor"])
+    for i, member in enumerate(members):
+        values = member["values"]
+        assert rows["job_id"][i].decode() == member["job"]["id"]
+        assert rows["width"][i] == values["defects[0].width"] and rows["speed_hz"][i] == values["operation.speed_hz"]
+    expected = expand(SweepRequest.model_validate(SWEEP), 100)
+    assert list(rows["seed"]) == [m.scenario.simulation.seed for m in expected]
+    with np.load(io.BytesIO(npz.content)) as f:
+        assert f["signals__acc_x"].shape == (9, 10000) and list(f["labels__location"].astype(str)) == ["outer"] * 9
+
+
+def test_a_sweep_with_one_invalid_combination_queues_nothing(base):
+    bad = json.loads(json.dumps(SWEEP))
+    bad["parameters"][0]["values"] = [0.001, 0.3]
+    with httpx.Client(base_url=base, timeout=60) as c:
+        before = len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"])
+        refused = c.post("/v1/sweeps", json=bad)
+        assert refused.status_code == 422 and refused.headers["content-type"] == "application/problem+json"
+        assert {e["field"] for e in refused.json()["errors"]} == {"members[3]", "members[4]", "members[5]"}
+        assert "defects[0].width=0.3" in refused.json()["detail"]
+        assert len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"]) == before
+        assert c.post("/v1/sweeps", json={**SWEEP, "design": {"type": "random"}}).status_code == 422
+        assert c.get("/v1/sweeps/nope").status_code == 404
+
+
+def test_a_sweep_is_cancelled_as_a_whole(base):
+    long = json.loads(json.dumps(SWEEP))
+    long["base"]["simulation"] = {"duration": 30, "sample_rate": 10000}
+    long["name"] = "long"
+    with httpx.Client(base_url=base, timeout=60) as c:
+        view = c.post("/v1/sweeps", json=long).json()
+        cancelled = c.post(f"/v1/sweeps/{view['id']}/cancel").json()
+        assert cancelled["counts"]["queued"] == 0
+        final = wait_sweep(c, view["id"], timeout=120)
+        assert final["status"] == "cancelled" and final["counts"]["cancelled"] == 9
+
+
+def test_a_repeated_scenario_reuses_the_stored_result(base):
+    scenario = {"defects": [{"location": "inner"}], "operation": {"mode": "prescribed"},
+                "simulation": {"duration": 1.0, "sample_rate": 20000, "seed": 12345}}
+    with httpx.Client(base_url=base, timeout=60) as c:
+        first = c.post("/v1/jobs", json={"scenario": scenario}).json()
+        assert wait_for(c, first["id"])["status"] == "succeeded"
+        again = c.post("/v1/jobs", json={"scenario": scenario})
+        assert again.status_code == 202
+        hit = again.json()
+        assert hit["status"] == "succeeded" and hit["cached_from"] == first["id"] and hit["attempts"] == 0
+        a = c.get(f"/v1/jobs/{first['id']}/signals").content
+        b = c.get(f"/v1/jobs/{hit['id']}/signals").content
+        assert a == b
+        reports = [c.get(f"/v1/jobs/{job['id']}/report.pdf") for job in (first, hit)]
+        assert [r.status_code for r in reports] == [200, 200] and reports[0].content == reports[1].content
+        fresh = c.post("/v1/jobs", json={"scenario": scenario, "cache": False}).json()
+        assert fresh["status"] == "queued" and fresh["cached_from"] is None
+        other_seed = c.post("/v1/jobs", json={"scenario": {**scenario, "simulation": {**scenario["simulation"],
+                                                                                        "seed": 1}}}).json()
+        assert other_seed["cached_from"] is None
+        assert wait_for(c, fresh["id"])["status"] == "succeeded"
