@@ -306,6 +306,14 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         print(f"wrote {out}: {n[0]} members", file=sys.stderr)
 
 
+def cmd_webhook_secret(args: argparse.Namespace) -> None:
+    from app.webhooks.signing import new_secret
+
+    print(new_secret())
+    print("set it as BENCH_WEBHOOK_SECRET on every host that runs workers, and give it to the receivers",
+          file=sys.stderr)
+
+
 def cmd_prune(args: argparse.Namespace) -> None:
     from app.core.config import get_settings
     from app.jobs.retention import prune
@@ -468,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--channels", help="comma-separated channels (default: those every member records)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("webhook-secret", help="make a Standard Webhooks secret for BENCH_WEBHOOK_SECRET")
+    p.set_defaults(func=cmd_webhook_secret)
 
     p = sub.add_parser("prune", help="delete the signals and artefacts of old jobs (their summaries stay)")
     p.add_argument("--older-than-days", type=float, help="default: BENCH_RETENTION_DAYS")

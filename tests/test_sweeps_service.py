@@ -84,6 +84,11 @@ def test_a_sweep_with_one_invalid_combination_queues_nothing(base):
         assert len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"]) == before
         assert c.post("/v1/sweeps", json={**SWEEP, "design": {"type": "random"}}).status_code == 422
         assert c.get("/v1/sweeps/nope").status_code == 404
+        # This server has no webhook secret: a callback is refused, not silently dropped.
+        for route, body in (("/v1/sweeps", {**SWEEP, "callback_url": "http://127.0.0.1:9/x"}),
+                            ("/v1/jobs", {"scenario": {}, "callback_url": "http://127.0.0.1:9/x"})):
+            refused = c.post(route, json=body)
+            assert refused.status_code == 422 and refused.json()["errors"][0]["field"] == "callback_url"
 
 
 def test_a_sweep_is_cancelled_as_a_whole(base):
@@ -119,3 +124,26 @@ def test_a_repeated_scenario_reuses_the_stored_result(base):
                                                                                         "seed": 1}}}).json()
         assert other_seed["cached_from"] is None
         assert wait_for(c, fresh["id"])["status"] == "succeeded"
+
+
+def test_any_filtered_set_of_jobs_downloads_as_one_dataset(base):
+    scenario = {"defects": [{"location": "ball"}], "operation": {"mode": "prescribed"},
+                "simulation": {"duration": 0.2, "sample_rate": 20000}, "outputs": ["acc_x"]}
+    with httpx.Client(base_url=base, timeout=60) as c:
+        ids = [c.post("/v1/jobs", json={"scenario": {**scenario, "simulation": {**scenario["simulation"], "seed": s}},
+                                        "tags": ["ds-filter"], "report": False}).json()["id"] for s in (1, 2)]
+        for job_id in ids:
+            assert wait_for(c, job_id)["status"] == "succeeded"
+        got = c.get("/v1/datasets", params={"tag": "ds-filter", "defect": "ball", "format": "h5"})
+        assert got.status_code == 200, got.text
+        assert c.get("/v1/datasets", params={"tag": "no-such-tag"}).status_code == 409
+        assert c.get("/v1/datasets", params={"tag": "ds-filter", "channels": "acc_y"}).status_code == 422
+        for duration in (0.2, 0.3):  # two record lengths cannot be stacked
+            longer = {**scenario, "simulation": {**scenario["simulation"], "duration": duration, "seed": 3}}
+            mixed_id = c.post("/v1/jobs", json={"scenario": longer, "tags": ["ds-mixed"], "report": False}).json()["id"]
+            assert wait_for(c, mixed_id)["status"] == "succeeded"
+        mixed = c.get("/v1/datasets", params={"tag": "ds-mixed"})
+        assert mixed.status_code == 409 and "differ in length" in mixed.json()["detail"]
+    with h5py.File(io.BytesIO(got.content)) as f:
+        assert [j.decode() for j in f["labels/job_id"][:]] == ids and f["signals/acc_x"].shape == (2, 4000)
+        assert list(f["labels/location"][:].astype(str)) == ["ball", "ball"] and list(f["labels/seed"][:]) == [1, 2]

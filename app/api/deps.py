@@ -57,3 +57,9 @@ async def read_json_body(request: Request, settings) -> object:
         return json.loads(body or b"{}")
     except ValueError as exc:
         raise Problem(400, f"body: not valid JSON ({exc})", [{"field": "body", "message": "not valid JSON"}]) from None
+
+
+def refuse_callback_without_secret(callback_url: str | None, settings) -> None:
+    if callback_url and not settings.webhook_secret:
+        message = "this server signs no webhooks (BENCH_WEBHOOK_SECRET is unset): callbacks are off"
+        raise Problem(422, f"callback_url: {message}", [{"field": "callback_url", "message": message}])

@@ -66,6 +66,7 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> Fa
     problems.install_openapi(app)
     app.include_router(jobs.router)
     app.include_router(sweeps.router)
+    app.include_router(sweeps.datasets)
     app.include_router(catalog.router)
     app.include_router(operations.router)
     return app

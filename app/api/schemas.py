@@ -9,6 +9,7 @@ from typing import Annotated
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 
 from app.store.models import Job
+from app.webhooks import CallbackUrl
 
 
 # The database stores naive UTC; the API says so (RFC 3339 needs the offset).
@@ -25,6 +26,7 @@ class JobRequest(BaseModel):
     report: bool = Field(True, description="render the PDF report and figures (most of a job's time)")
     cache: bool = Field(True, description="reuse the stored result of an identical earlier scenario "
                                           "(same content, seed and engine version)")
+    callback_url: CallbackUrl | None = None
 
 
 class JobView(BaseModel):

@@ -36,6 +36,11 @@ class Settings(BaseSettings):
         "and its summary stay); unset keeps everything.")
     worker_name: str | None = Field(
         None, max_length=100, pattern="^[^:]+$", description="Host part of the worker identities (default: the host name).")
+    webhook_secret: str | None = Field(
+        None, pattern="^whsec_[A-Za-z0-9+/=]+$", description="Standard Webhooks secret (whsec_<base64>) that signs "
+        "completion callbacks; unset: callbacks are refused (bench webhooks secret makes one).")
+    webhook_retry_seconds: float = Field(5.0, gt=0, description="First retry delay of a failed callback, s; "
+                                                                 "doubled per attempt, at most an hour.")
     log_format: str = Field("text", pattern="^(text|json)$", description="Log lines as text or as JSON objects.")
     log_level: str = Field("INFO", pattern="^(DEBUG|INFO|WARNING|ERROR)$", description="Log level.")
 

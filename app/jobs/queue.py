@@ -24,7 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.jobs import cache
 from app.scenario.models import Scenario
 from app.store.db import transaction
-from app.store.models import Artefact, Job, Result
+from app.store.models import Artefact, Callback, Job, Result
 
 
 class IdempotencyConflict(ValueError):
@@ -40,9 +40,10 @@ def utcnow() -> datetime:
     return datetime.now(UTC).replace(tzinfo=None)
 
 
-def request_hash(scenario: Scenario, priority: int, tags: list[str], report: bool = True) -> str:
+def request_hash(scenario: Scenario, priority: int, tags: list[str], report: bool = True,
+                 callback_url: str | None = None) -> str:
     body = json.dumps({"scenario": scenario.canonical_json(), "priority": priority, "tags": sorted(tags),
-                       "report": report})
+                       "report": report, "callback_url": callback_url})
     return hashlib.sha256(body.encode()).hexdigest()
 
 
@@ -67,14 +68,21 @@ def add_job(session: Session, job: Job, reuse: bool = True) -> None:
         cache.reuse(session, job, ENGINE_VERSION, job.created_at)
 
 
+def add_callback(session: Session, kind: str, subject_id: str, url: str | None) -> None:
+    """Register the completion webhook of a job or sweep in the same transaction (an outbox)."""
+    if url:
+        session.add(Callback(id=f"msg_{uuid.uuid4().hex}", kind=kind, subject_id=subject_id, url=url,
+                             created_at=utcnow(), attempts=0))
+
+
 def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int = 0, tags: list[str] = (),
            owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = 3,
-           report: bool = True, reuse: bool = True) -> tuple[Job, bool]:
+           report: bool = True, reuse: bool = True, callback_url: str | None = None) -> tuple[Job, bool]:
     """Queue a job; returns (job, created).  A repeated ``idempotency_key`` of the same owner
     returns the first job if the request is the same, and raises :class:`IdempotencyConflict`
     if it differs.  With ``reuse`` an identical earlier result is reused (``cached_from``)."""
     tags = list(tags)
-    digest = request_hash(scenario, priority, tags, report)
+    digest = request_hash(scenario, priority, tags, report, callback_url)
 
     def existing(session) -> Job | None:
         if idempotency_key is None:
@@ -92,6 +100,7 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
             job = new_job(scenario, priority=priority, tags=tags, owner_id=owner_id, max_attempts=max_attempts,
                           report=report, idempotency_key=idempotency_key, digest=digest)
             add_job(session, job, reuse)
+            add_callback(session, "job", job.id, callback_url)
         return job, True
     except IntegrityError:
         # Another request with the same key won the race: it is the job.

@@ -209,6 +209,13 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     parent = os.getppid()
+    if settings.webhook_secret:
+        from app.webhooks.delivery import sender_loop
+
+        # A thread: sending waits on the network, never on a worker.
+        threading.Thread(target=sender_loop, name="webhooks", daemon=True,
+                         args=(database_url, settings.webhook_secret, settings.webhook_retry_seconds,
+                               lambda: stopping["flag"])).start()
     procs: list[multiprocessing.Process] = []
     next_housekeeping = 0.0
     while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too

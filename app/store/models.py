@@ -123,3 +123,23 @@ class SweepMember(Base):
     member: Mapped[int] = mapped_column(Integer)  # index in the design, 0-based
     repetition: Mapped[int] = mapped_column(Integer)
     values: Mapped[str] = mapped_column(Text)  # JSON {path: value} of the swept parameters
+
+
+class Callback(Base):
+    """A completion webhook of a job or a sweep: due once its subject has finished, delivered at
+    most until it succeeds or runs out of attempts (an outbox: written with the subject, sent later)."""
+
+    __tablename__ = "callbacks"
+    __table_args__ = (Index("ix_callbacks_pending", "delivered_at", "next_attempt_at"),)
+
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)  # the webhook-id: msg_<hex>
+    kind: Mapped[str] = mapped_column(String(8))  # job or sweep
+    subject_id: Mapped[str] = mapped_column(String(32), index=True)
+    url: Mapped[str] = mapped_column(String(2000))
+    created_at: Mapped[datetime] = mapped_column(DateTime())
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    next_attempt_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    lease_until: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)  # a sender holds it
+    delivered_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    gave_up_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    last_error: Mapped[str | None] = mapped_column(Text, nullable=True)

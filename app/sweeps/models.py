@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints,
 from app.scenario.errors import field_path
 from app.scenario.models import Scenario
 from app.sweeps import design
+from app.webhooks import CallbackUrl
 
 Value = Union[float, str, bool]  # what a parameter may take: a number, a designation, a shape
 
@@ -70,6 +71,7 @@ class SweepRequest(_Model):
     design: Design = Field(default_factory=Design)
     repetitions: int = Field(1, ge=1, le=1000, description="runs of each member, each with its own seed")
     report: bool = Field(False, description="render the PDF report and figures of every member")
+    callback_url: CallbackUrl | None = None
     priority: StrictInt = Field(0, ge=-100, le=100)
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(default_factory=list,
                                                                                          max_length=20)

@@ -34,6 +34,7 @@ def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: s
             queue.add_job(session, job, reuse=True)
             session.add(SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
                                     values=json.dumps(m.values)))
+        queue.add_callback(session, "sweep", sweep.id, request.callback_url)
     return sweep
 
 

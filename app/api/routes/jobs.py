@@ -13,7 +13,7 @@ from pydantic import ValidationError
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.api.deps import Caller, get_caller, get_factory, read_json_body
+from app.api.deps import Caller, get_caller, get_factory, read_json_body, refuse_callback_without_secret
 from app.api.problems import Problem, documented, validation_errors
 from app.api.schemas import JobPage, JobRequest, JobView
 from app.core.config import get_settings
@@ -44,6 +44,7 @@ async def submit_job(request: Request, response: Response, factory: Factory = De
     except ValidationError as exc:
         errors = validation_errors(exc)
         raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    refuse_callback_without_secret(payload.callback_url, settings)
     try:
         scenario = Scenario.model_validate(payload.scenario)
     except ValidationError as exc:
@@ -68,7 +69,7 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
     try:
         job, _ = queue.submit(factory, scenario, priority=payload.priority, tags=payload.tags, owner_id=caller.id,
                               idempotency_key=idempotency_key, max_attempts=settings.max_attempts,
-                              report=payload.report, reuse=payload.cache)
+                              report=payload.report, reuse=payload.cache, callback_url=payload.callback_url)
     except queue.IdempotencyConflict as exc:
         raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
     return job
@@ -84,32 +85,41 @@ def _cursor(job: Job) -> str:
     return base64.urlsafe_b64encode(f"{job.created_at.isoformat()}|{job.id}".encode()).decode()
 
 
+class JobFilter:
+    """The filters of a job listing (and of a dataset of jobs), as query parameters."""
+
+    def __init__(self, tag: str | None = None,
+                 defect: str | None = Query(None, pattern="^(outer|inner|ball|none)$",
+                                            description="defect location, or none for healthy bearings"),
+                 bearing: str | None = Query(None, max_length=50, description="catalog designation")):
+        self.tag, self.defect, self.bearing = tag, defect, bearing
+
+    def apply(self, query):
+        # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
+        if self.defect == "none":
+            query = query.where(Job.scenario.contains('"defects":[]'))
+        elif self.defect:
+            query = query.where(Job.scenario.contains(f'"location":"{self.defect}"'))
+        if self.bearing:
+            from app.scenario.catalog import lookup_bearing
+
+            try:
+                designation = lookup_bearing(self.bearing).designation
+            except KeyError as exc:
+                raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
+            query = query.where(Job.scenario.contains(f'"designation":"{designation}"'))
+        if self.tag:
+            query = query.where(Job.tags.contains(json.dumps(self.tag), autoescape=True))
+        return query
+
+
 @router.get("", response_model=JobPage, summary="A page of jobs, newest first", responses=documented(422))
 def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
-              tag: str | None = None,
-              defect: str | None = Query(None, pattern="^(outer|inner|ball|none)$",
-                                         description="defect location, or none for healthy bearings"),
-              bearing: str | None = Query(None, max_length=50, description="catalog designation"),
-              limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
-    query = select(Job).order_by(Job.created_at.desc(), Job.id.desc())
-    # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
-    if defect == "none":
-        query = query.where(Job.scenario.contains('"defects":[]'))
-    elif defect:
-        query = query.where(Job.scenario.contains(f'"location":"{defect}"'))
-    if bearing:
-        from app.scenario.catalog import lookup_bearing
-
-        try:
-            designation = lookup_bearing(bearing).designation
-        except KeyError as exc:
-            raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
-        query = query.where(Job.scenario.contains(f'"designation":"{designation}"'))
+              filters: JobFilter = Depends(), limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
+    query = filters.apply(select(Job).order_by(Job.created_at.desc(), Job.id.desc()))
     if status:
         query = query.where(Job.status == status)
-    if tag:
-        query = query.where(Job.tags.contains(json.dumps(tag), autoescape=True))
     if cursor:
         try:
             created, last_id = base64.urlsafe_b64decode(cursor.encode()).decode().split("|")

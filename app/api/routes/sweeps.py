@@ -5,16 +5,18 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from pathlib import Path
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 from pydantic import ValidationError
+from sqlalchemy import select
 from starlette.background import BackgroundTask
 
-from app.api.deps import Caller, get_caller, get_factory, read_json_body
+from app.api.deps import Caller, get_caller, get_factory, read_json_body, refuse_callback_without_secret
 from app.api.problems import Problem, documented, validation_errors
-from app.api.routes.jobs import Factory
+from app.api.routes.jobs import Factory, JobFilter
 from app.api.schemas import JobView, SweepMemberView, SweepView
 from app.core.config import get_settings
 from app.jobs import queue
@@ -23,6 +25,7 @@ from app.sweeps.dataset import DatasetError, stored_rows, write_dataset
 from app.sweeps.models import SweepInvalid, SweepRequest
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], responses=documented(401, 503))
+datasets = APIRouter(prefix="/v1/datasets", tags=["sweeps"], responses=documented(401, 503))
 MEDIA = {"h5": "application/x-hdf5", "npz": "application/octet-stream"}
 
 
@@ -44,6 +47,7 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
     except ValidationError as exc:
         errors = validation_errors(exc)
         raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    refuse_callback_without_secret(sweep_request.callback_url, settings)
     try:
         sweep = await run_in_threadpool(service.create, factory, sweep_request, owner_id=caller.id,
                                         max_members=settings.max_sweep_members, max_attempts=settings.max_attempts)
@@ -83,17 +87,19 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
                       filename: str) -> FileResponse:
     """Write the dataset to a temporary file, member by member, and stream it from there."""
     wanted = [c for c in channels.split(",") if c and c != "time"] if channels else None
+    known = set(json.loads(entries[0][0].scenario)["outputs"])
+    if wanted and (unknown := [c for c in wanted if c not in known]):
+        raise Problem(422, f"channels: unknown {', '.join(unknown)}", [{"field": "channels", "message": "unknown"}])
     names, stored_attrs, rows = stored_rows(factory, entries, wanted)
     attrs = {**stored_attrs, **attrs}
     fd, path = tempfile.mkstemp(prefix="bench-dataset-", suffix=f".{fmt}")
     os.close(fd)
     try:
         write_dataset(path, fmt, rows, len(entries), names, attrs)
-    except DatasetError as exc:
-        os.unlink(path)
-        raise Problem(409, str(exc)) from None
-    except BaseException:
-        os.unlink(path)
+    except BaseException as exc:
+        Path(path).unlink(missing_ok=True)  # the writer may have removed it already
+        if isinstance(exc, DatasetError):
+            raise Problem(409, str(exc)) from None
         raise
     return FileResponse(path, media_type=MEDIA[fmt], filename=filename, background=BackgroundTask(os.unlink, path))
 
@@ -112,8 +118,26 @@ def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller
                for m, job in service.members(factory, sweep_id, "succeeded")]
     if not entries:
         raise Problem(409, f"sweep {sweep_id} has no succeeded member yet")
-    known = set(json.loads(entries[0][0].scenario)["outputs"])
-    if channels and (unknown := [c for c in channels.split(",") if c and c != "time" and c not in known]):
-        raise Problem(422, f"channels: unknown {', '.join(unknown)}", [{"field": "channels", "message": "unknown"}])
     attrs = {"sweep_id": sweep_id, "sweep": status.sweep.request}
     return _dataset_response(factory, entries, format, channels, attrs, f"sweep-{sweep_id}.{format}")
+
+
+@datasets.get("", summary="The signals of every succeeded job matching the filters, with a label table",
+              responses={200: {"content": {MEDIA["h5"]: {}, MEDIA["npz"]: {}}}, **documented(409, 422)})
+def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+                 filters: JobFilter = Depends(), format: str = Query("h5", pattern="^(h5|npz)$"),
+                 channels: str | None = None):
+    from app.store.models import Job
+
+    limit = get_settings().max_sweep_members
+    query = filters.apply(select(Job).where(Job.status == "succeeded").order_by(Job.created_at, Job.id))
+    with factory() as session:
+        jobs = list(session.scalars(query.limit(limit + 1)))
+    if not jobs:
+        raise Problem(409, "no succeeded job matches these filters")
+    if len(jobs) > limit:
+        raise Problem(422, f"more than {limit} jobs match; narrow the filters (tag, defect, bearing)",
+                      [{"field": "tag", "message": "too many jobs"}])
+    entries = [(job, i, 0, {}) for i, job in enumerate(jobs)]
+    attrs = {"filters": {"tag": filters.tag, "defect": filters.defect, "bearing": filters.bearing}}
+    return _dataset_response(factory, entries, format, channels, attrs, f"dataset.{format}")
