@@ -2,6 +2,7 @@
 
 import io
 import json
+import subprocess
 import time
 
 import h5py
@@ -35,7 +36,7 @@ def wait_sweep(c: httpx.Client, sweep_id: str, timeout: float = 300) -> dict:
     pytest.fail(f"sweep {sweep_id} unfinished after {timeout} s: {view}")
 
 
-def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base):
+def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base, tmp_path):
     with httpx.Client(base_url=base, timeout=60) as c:
         created = c.post("/v1/sweeps", json=SWEEP)
         assert created.status_code == 202, created.text
@@ -55,6 +56,10 @@ def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base):
         npz = c.get(f"/v1/sweeps/{view['id']}/dataset", params={"format": "npz"})
         assert c.get(f"/v1/sweeps/{view['id']}/dataset", params={"channels": "nope"}).status_code == 422
         one = c.get(f"/v1/jobs/{members[4]['job']['id']}/signals", params={"channels": "acc_sensor"})
+        report = c.get(f"/v1/sweeps/{view['id']}/report.pdf")
+        summaries = [c.get(f"/v1/jobs/{m['job']['id']}/result").json() for m in members]
+        diagnosed = [s["analysis"]["diagnosis"]["label"] for s in summaries if "analysis" in s]
+        assert report.status_code == 200 and report.content.startswith(b"%PDF")
         assert c.get(f"/v1/jobs/{members[4]['job']['id']}/report.pdf").status_code == 404  # report: false
     with h5py.File(io.BytesIO(h5.content)) as f:
         assert set(f["signals"]) == {"acc_sensor"} and f["signals/acc_sensor"].shape == (9, 10000)
@@ -70,6 +75,19 @@ def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base):
     assert list(rows["seed"]) == [m.scenario.simulation.seed for m in expected]
     with np.load(io.BytesIO(npz.content)) as f:
         assert f["signals__acc_x"].shape == (9, 10000) and list(f["labels__location"].astype(str)) == ["outer"] * 9
+
+
+    pdf = tmp_path / "sweep.pdf"
+    pdf.write_bytes(report.content)
+    text = subprocess.run(["pdftotext", "-layout", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
+    assert "Pages:           2" in info  # the member table and the parameter figure
+    right = sum(1 for line in text.splitlines() if line.rstrip().endswith(" yes"))
+    # The report agrees with each member's own diagnosis (0.5 s at 10 Hz is under three cage
+    # periods: those members are not analysed, and not right).
+    assert right == diagnosed.count("outer race")
+    assert f"{right} of 9 members diagnosed as the defect simulated" in text
+    assert "defects[0].width" in text and "0.0005, 0.001, 0.002" in text
 
 
 def test_a_sweep_with_one_invalid_combination_queues_nothing(base):

@@ -60,6 +60,15 @@ def validation_errors(exc: ValidationError, prefix: tuple = ()) -> list[dict]:
     return [{"field": field_path(prefix + tuple(e["loc"])), "message": e["msg"]} for e in exc.errors()]
 
 
+def validated(model, data, prefix: tuple = ()):
+    """``model.model_validate(data)``, or a 422 problem naming each invalid field."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        errors = validation_errors(exc, prefix)
+        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+
+
 def _allowed_methods(app, request: Request) -> list[str]:
     from starlette.routing import Match
 

@@ -98,7 +98,7 @@ class SweepView(BaseModel):
                    counts={s: status.counts.get(s, 0) for s in ("queued", "running", "succeeded", "failed", "cancelled")},
                    progress=status.progress, cached=status.cached, created_at=sweep.created_at,
                    links={"self": base, "jobs": f"{base}/jobs", "dataset": f"{base}/dataset?format=h5",
-                          "cancel": f"{base}/cancel"})
+                          "report": f"{base}/report.pdf", "cancel": f"{base}/cancel"})
 
 
 class SweepMemberView(BaseModel):

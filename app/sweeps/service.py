@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.jobs import queue
 from app.store.db import transaction
 from app.store.models import Job, Sweep, SweepMember
+from app.scenario.models import Scenario
 from app.sweeps.models import SweepRequest, expand
 
 FINISHED = ("succeeded", "failed", "cancelled")
@@ -86,3 +87,40 @@ def members(factory: sessionmaker[Session], sweep_id: str, status: str | None = 
         query = query.where(Job.status == status)
     with factory() as session:
         return [(m, j) for m, j in session.execute(query).all()]
+
+
+def outcomes(factory: sessionmaker[Session], sweep_id: str) -> list:
+    """Every member's outcome for the sweep report: values, the defect simulated, the analysis."""
+    from app.reports.sweep import MemberOutcome
+    from app.store.models import Result
+
+    rows = []
+    for m, job in members(factory, sweep_id):
+        with factory() as session:
+            result = session.get(Result, job.id)
+        analysis = json.loads(result.summary).get("analysis") if result else None
+        defects = json.loads(job.scenario)["defects"]
+        rows.append(MemberOutcome(m.member, m.repetition, json.loads(m.values),
+                                  defects[0]["location"] if defects else "none", job.status, analysis))
+    return rows
+
+
+def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]]:
+    """The rows of the sweep report's table, and the parameters swept on a log scale."""
+    request = SweepRequest.model_validate_json(status.sweep.request)
+    base = Scenario.model_validate(request.base)
+    rows = [("design", f"{request.design.type}, seed {request.design.seed}, {status.sweep.members} members "
+                       f"({request.repetitions} repetition{'s' if request.repetitions > 1 else ''} each)")]
+    for p in request.parameters:
+        if p.values is not None:
+            rows.append((p.path, ", ".join(str(v) for v in p.values)))
+        else:
+            r = p.range
+            rows.append((p.path, f"{r.start:g} to {r.stop:g}" + (f", {r.num} points" if r.num else "")
+                                 + (" (log)" if r.scale == "log" else "")))
+    sim = base.simulation
+    rows.append(("base", f"{base.operation.mode} mode, bearing {base.bearing.designation or 'paper'}, "
+                         f"{sim.duration:g} s at {sim.sample_rate:g} Hz"))
+    rows.append(("members", ", ".join(f"{n} {s}" for s, n in sorted(status.counts.items()))))
+    log_paths = {p.path for p in request.parameters if p.range is not None and p.range.scale == "log"}
+    return rows, log_paths

@@ -9,12 +9,11 @@ import json
 import numpy as np
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from pydantic import ValidationError
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.api.deps import Caller, get_caller, get_factory, read_json_body, refuse_callback_without_secret
-from app.api.problems import Problem, documented, validation_errors
+from app.api.problems import Problem, documented, validated
 from app.api.schemas import JobPage, JobRequest, JobView
 from app.core.config import get_settings
 from app.jobs import queue
@@ -39,17 +38,9 @@ async def submit_job(request: Request, response: Response, factory: Factory = De
                      idempotency_key: str | None = Header(None, max_length=200)) -> JobView:
     settings = get_settings()
     raw = await read_json_body(request, settings)
-    try:
-        payload = JobRequest.model_validate(raw)
-    except ValidationError as exc:
-        errors = validation_errors(exc)
-        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    payload = validated(JobRequest, raw)
     refuse_callback_without_secret(payload.callback_url, settings)
-    try:
-        scenario = Scenario.model_validate(payload.scenario)
-    except ValidationError as exc:
-        errors = validation_errors(exc, ("scenario",))
-        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    scenario = validated(Scenario, payload.scenario, ("scenario",))
     # The database calls block (SQLite's lock may be held): off the event loop.
     job = await run_in_threadpool(_submit, factory, caller, scenario, payload, idempotency_key, settings)
     response.headers["Location"] = f"/v1/jobs/{job.id}"

@@ -10,12 +10,11 @@ from pathlib import Path
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
-from pydantic import ValidationError
 from sqlalchemy import select
 from starlette.background import BackgroundTask
 
 from app.api.deps import Caller, get_caller, get_factory, read_json_body, refuse_callback_without_secret
-from app.api.problems import Problem, documented, validation_errors
+from app.api.problems import Problem, documented, validated
 from app.api.routes.jobs import Factory, JobFilter
 from app.api.schemas import JobView, SweepMemberView, SweepView
 from app.core.config import get_settings
@@ -42,11 +41,7 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
                        caller: Caller = Depends(get_caller)) -> SweepView:
     settings = get_settings()
     raw = await read_json_body(request, settings)
-    try:
-        sweep_request = SweepRequest.model_validate(raw)
-    except ValidationError as exc:
-        errors = validation_errors(exc)
-        raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None
+    sweep_request = validated(SweepRequest, raw)
     refuse_callback_without_secret(sweep_request.callback_url, settings)
     try:
         sweep = await run_in_threadpool(service.create, factory, sweep_request, owner_id=caller.id,
@@ -120,6 +115,27 @@ def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller
         raise Problem(409, f"sweep {sweep_id} has no succeeded member yet")
     attrs = {"sweep_id": sweep_id, "sweep": status.sweep.request}
     return _dataset_response(factory, entries, format, channels, attrs, f"sweep-{sweep_id}.{format}")
+
+
+@router.get("/{sweep_id}/report.pdf", summary="The sweep report: parameters against SES line, kurtosis and RMS; "
+            "every member's diagnosis", responses={200: {"content": {"application/pdf": {}}}, **documented(404, 409)})
+def sweep_report(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)):
+    from app.reports.sweep import write_sweep_pdf
+
+    status = _status(factory, sweep_id)
+    if status.status in ("queued", "running"):
+        raise Problem(409, f"sweep {sweep_id} is {status.status}; its report exists once every member has finished")
+    details, log_paths = service.report_details(status)
+    fd, path = tempfile.mkstemp(prefix="bench-sweep-report-", suffix=".pdf")
+    os.close(fd)
+    try:
+        write_sweep_pdf(path, f"Sweep: {status.sweep.name or sweep_id}", details, service.outcomes(factory, sweep_id),
+                        log_paths)
+    except BaseException:
+        Path(path).unlink(missing_ok=True)
+        raise
+    return FileResponse(path, media_type="application/pdf", filename=f"sweep-{sweep_id}.pdf",
+                        background=BackgroundTask(os.unlink, path))
 
 
 @datasets.get("", summary="The signals of every succeeded job matching the filters, with a label table",
