@@ -10,7 +10,7 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api import problems
-from app.api.routes import catalog, jobs, operations, sweeps
+from app.api.routes import analyses, catalog, jobs, operations, sweeps
 from app.store.db import make_engine, session_factory
 from app.store.migrate import upgrade
 
@@ -67,6 +67,7 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> Fa
     app.include_router(jobs.router)
     app.include_router(sweeps.router)
     app.include_router(sweeps.datasets)
+    app.include_router(analyses.router)
     app.include_router(catalog.router)
     app.include_router(operations.router)
     return app

@@ -88,7 +88,7 @@ def install(app) -> None:
     async def _request_validation(request: Request, exc: RequestValidationError):
         errors = []
         for e in exc.errors():
-            loc = tuple(x for x in e["loc"] if x != "body")
+            loc = tuple(x for x in e["loc"] if x not in ("body", "query"))  # the field as the user wrote it
             errors.append({"field": field_path(loc) if loc else "body", "message": e["msg"]})
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
         return problem_response(422, detail, request.url.path, errors)

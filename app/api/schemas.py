@@ -31,6 +31,7 @@ class JobRequest(BaseModel):
 
 class JobView(BaseModel):
     id: str
+    kind: str = Field(description="simulation, or analysis (of an uploaded measurement)")
     status: str
     progress: float
     attempts: int
@@ -55,7 +56,7 @@ class JobView(BaseModel):
             links.update(result=f"{base}/result", signals=f"{base}/signals?format=npz")
             if job.report:
                 links["report"] = f"{base}/report.pdf"
-        return cls(id=job.id, status=job.status, progress=job.progress, attempts=job.attempts,
+        return cls(id=job.id, kind=job.kind, status=job.status, progress=job.progress, attempts=job.attempts,
                    max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
                    scenario_hash=job.scenario_hash, report=job.report, cached_from=job.cached_from,
                    sweep_id=job.sweep_id, created_at=job.created_at, started_at=job.started_at,

@@ -27,6 +27,7 @@ class Settings(BaseSettings):
     lease_seconds: float = Field(30.0, gt=0, description="A running job's lease, renewed by heartbeats, s.")
     max_attempts: int = Field(3, gt=0, description="Runs of a job before it fails for good.")
     max_request_bytes: int = Field(1_000_000, gt=0, description="Largest job submission body, bytes (413 above).")
+    max_upload_bytes: int = Field(100_000_000, gt=0, description="Largest measured-signal upload, bytes (413 above).")
     max_queued_per_key: int = Field(10_000, gt=0, description="Queued jobs one API key may have (429 above).")
     max_sweep_members: int = Field(10_000, gt=0, description="Members (jobs) one sweep may create.")
     job_time_limit: float = Field(

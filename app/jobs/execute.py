@@ -52,7 +52,7 @@ def run_scenario(scenario: dict, progress: Callable[[float], bool | None], repor
     from app.analysis import AnalysisError, analyze_result
     from app.engine import simulate
     from app.engine.frequencies import fault_frequencies
-    from app.reports import report_for_simulation, write_pdf, write_pngs
+    from app.reports import report_for_simulation
 
     result = simulate(scenario, progress=progress)
     b = result.scenario["bearing"]
@@ -70,15 +70,22 @@ def run_scenario(scenario: dict, progress: Callable[[float], bool | None], repor
         else:
             summary["analysis"] = {"channel": channel, **analysis.summary()}
         if report and "analysis" in summary:
-            document = report_for_simulation(result, channel, analysis=analysis)
-            with tempfile.TemporaryDirectory() as folder:
-                pdf = Path(folder) / "report.pdf"
-                write_pdf(document, pdf)
-                artefacts.append(ArtefactData("report.pdf", "application/pdf", pdf.read_bytes()))
-                for png in write_pngs(document, Path(folder) / "figures"):
-                    artefacts.append(ArtefactData(f"{png.stem}.png", "image/png", png.read_bytes()))
+            artefacts = render_artefacts(report_for_simulation(result, channel, analysis=analysis))
     return JobOutput(summary=summary, signals=pack_signals(result.channels, result.scenario, result.info()),
                      sample_rate=result.sample_rate, engine_version=result.engine_version, artefacts=artefacts)
+
+
+def render_artefacts(document) -> list[ArtefactData]:
+    """The PDF report and the PNG figures of a ReportInput, as artefacts to store."""
+    from app.reports import write_pdf, write_pngs
+
+    with tempfile.TemporaryDirectory() as folder:
+        pdf = Path(folder) / "report.pdf"
+        write_pdf(document, pdf)
+        artefacts = [ArtefactData("report.pdf", "application/pdf", pdf.read_bytes())]
+        for png in write_pngs(document, Path(folder) / "figures"):
+            artefacts.append(ArtefactData(f"{png.stem}.png", "image/png", png.read_bytes()))
+    return artefacts
 
 
 WARM_UP = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.02, "sample_rate": 10000},

@@ -111,6 +111,22 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
         return job, False
 
 
+def submit_analysis(factory: sessionmaker[Session], content: bytes, request, *, owner_id: str | None = None,
+                    max_attempts: int = 3) -> Job:
+    """Queue the analysis of an uploaded measurement (``request``: an AnalysisRequest)."""
+    from app.jobs.measured import request_json
+
+    parameters = request_json(request)
+    now = utcnow()
+    job = Job(id=uuid.uuid4().hex, kind="analysis", status="queued", priority=0, scenario=parameters,
+              scenario_hash=hashlib.sha256(parameters.encode() + content).hexdigest(), tags="[]", owner_id=owner_id,
+              attempts=0, max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=now,
+              report=request.report, input=content)
+    with transaction(factory) as session:
+        session.add(job)
+    return job
+
+
 def find_idempotent(factory: sessionmaker[Session], owner_id: str | None, idempotency_key: str) -> Job | None:
     with factory() as session:
         return session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))

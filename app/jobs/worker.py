@@ -95,7 +95,12 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_don
         return persist(call, f"{what} job {job.id}")
 
     try:
-        output = run_scenario(json.loads(job.scenario), progress, report=job.report)
+        if job.kind == "analysis":
+            from app.jobs.measured import AnalysisRequest, run_analysis
+
+            output = run_analysis(job.input, AnalysisRequest.model_validate_json(job.scenario))
+        else:
+            output = run_scenario(json.loads(job.scenario), progress, report=job.report)
     except SimulationCancelled:
         finished.set()
         # Each store returns False when the job is no longer this worker's (its lease was lost to

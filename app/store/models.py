@@ -56,6 +56,10 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime())
     started_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    kind: Mapped[str] = mapped_column(String(16), default="simulation", server_default="simulation")
+    # simulation: ``scenario`` is the canonical scenario; analysis: it is the AnalysisRequest and
+    # ``input`` the uploaded measurement.
+    input: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures
     cached_from: Mapped[str | None] = mapped_column(String(32), nullable=True)  # job whose result was reused
     sweep_id: Mapped[str | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True, index=True)

@@ -146,7 +146,8 @@ def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depen
     from app.store.models import Job
 
     limit = get_settings().max_sweep_members
-    query = filters.apply(select(Job).where(Job.status == "succeeded").order_by(Job.created_at, Job.id))
+    query = filters.apply(select(Job).where(Job.status == "succeeded", Job.kind == "simulation")
+                          .order_by(Job.created_at, Job.id))
     with factory() as session:
         jobs = list(session.scalars(query.limit(limit + 1)))
     if not jobs:

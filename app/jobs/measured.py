@@ -1,0 +1,92 @@
+"""Measured signals as jobs (``POST /v1/analyses``): the upload and its parameters in, the same
+analysis summary, report and figures as a simulation out, so a lab can hold its own measurement
+beside the bench's."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+FORMATS = ("csv", "npz", "wav")
+
+
+class AnalysisRequest(BaseModel):
+    """The parameters of a measured-signal analysis (the query of ``POST /v1/analyses``)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    format: str = Field(pattern="^(csv|npz|wav)$", description="the upload's format")
+    bearing: str = Field(min_length=1, max_length=50, description="catalog designation, e.g. 6205")
+    speed_hz: float | None = Field(None, gt=0, description="shaft speed, Hz (default: the file's omega column)")
+    sample_rate: float | None = Field(None, gt=0, description="Hz (default: the file's time column or WAV rate)")
+    channel: str | None = Field(None, max_length=100, description="column name or index")
+    band_low: float | None = Field(None, gt=0, description="demodulation band, Hz (with band_high)")
+    band_high: float | None = Field(None, gt=0)
+    full_band: bool = False
+    prewhiten: bool = False
+    noise_floor: float = Field(0.01, ge=0, description="sensor noise RMS in the signal's unit")
+    unit: str = Field("m/s^2", max_length=20)
+    name: str = Field("", max_length=200)
+    report: bool = True
+
+
+def read_upload(content: bytes, request: AnalysisRequest):
+    """The uploaded signal (raises AnalysisError for a file that cannot be read)."""
+    from app.analysis.readers import read_signal
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / f"upload.{request.format}"
+        path.write_bytes(content)
+        return read_signal(path, request.channel, request.sample_rate)
+
+
+def analyse_upload(content: bytes, request: AnalysisRequest):
+    """(signal, analysis, bearing entry); raises AnalysisError (bad file, too short) or KeyError (bearing)."""
+    from app.analysis import analyze
+    from app.scenario import lookup_bearing
+
+    entry = lookup_bearing(request.bearing)
+    signal = read_upload(content, request)
+    band = None if request.full_band else ((request.band_low, request.band_high)
+                                          if request.band_low and request.band_high else "kurtogram")
+    omega = signal.omega if request.speed_hz is None else None
+    analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
+                       pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
+                       speed_hz=request.speed_hz, omega=omega, band=band, prewhitening=request.prewhiten,
+                       noise_floor=request.noise_floor)
+    return signal, analysis, entry
+
+
+def run_analysis(content: bytes, request: AnalysisRequest):
+    """What a worker does with an analysis job: the JobOutput of a measured signal."""
+    from app.jobs.execute import JobOutput, pack_signals, render_artefacts
+    from app.reports import ReportInput
+
+    signal, analysis, entry = analyse_upload(content, request)
+    time = np.arange(signal.x.size) / signal.fs
+    summary = {"provenance": {"kind": "measured", "request": request.model_dump(), "samples": int(signal.x.size),
+                              "sample_rate": signal.fs, "channel": signal.channel},
+               "characteristic_frequencies": analysis.frequencies.as_dict(),
+               "analysis": {"channel": signal.channel, **analysis.summary()}}
+    artefacts = []
+    if request.report:
+        details = {"bearing": f"{entry.designation} ({entry.description})",
+                   "speed": f"{analysis.speed_hz:.3f} Hz", "samples": f"{signal.x.size} at {signal.fs:g} Hz"}
+        report = ReportInput(title=f"Measured signal: {request.name or signal.channel}", time=time, signal=signal.x,
+                             channel=signal.channel, unit=request.unit, analysis=analysis, omega=signal.omega,
+                             details=details)
+        artefacts = render_artefacts(report)
+    channels = {"time": time, signal.channel: signal.x}
+    if signal.omega is not None:
+        channels["omega"] = signal.omega
+    return JobOutput(summary=summary, signals=pack_signals(channels, {"measured": request.model_dump()},
+                                                           {"kind": "measured"}),
+                     sample_rate=signal.fs, engine_version="measured", artefacts=artefacts)
+
+
+def request_json(request: AnalysisRequest) -> str:
+    return json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))

@@ -1,0 +1,84 @@
+"""Measured signals through the service: an uploaded CSV, NPZ or WAV is analysed and reported like
+a simulation; a malformed upload is refused at once."""
+
+import io
+
+import httpx
+import numpy as np
+import pytest
+from scipy.io import wavfile
+
+from app.engine import simulate
+from tests.service import start_server, stop_server, wait_for
+
+MEASURED = {"defects": [{"location": "inner"}], "operation": {"mode": "prescribed"},
+            "simulation": {"duration": 1.5, "sample_rate": 20000, "seed": 4}, "noise": {"snr_db": 10}}
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    proc, address = start_server(f"sqlite:///{tmp_path_factory.mktemp('analyses') / 'bench.db'}", "--workers", "1",
+                                 "--no-auth")
+    yield address
+    stop_server(proc)
+
+
+@pytest.fixture(scope="module")
+def measurement():
+    """A 'measurement': a noisy inner-race signal simulated here, as a lab would have recorded it."""
+    result = simulate(MEASURED)
+    return result["time"], result["acc_sensor"]
+
+
+def test_an_uploaded_csv_is_analysed_and_reported_like_a_simulation(base, measurement):
+    t, x = measurement
+    buffer = io.StringIO()
+    np.savetxt(buffer, np.column_stack([t, x]), delimiter=",", header="time,acc_sensor", comments="")
+    with httpx.Client(base_url=base, timeout=60) as c:
+        submitted = c.post("/v1/analyses", params={"format": "csv", "bearing": "paper", "speed_hz": 10,
+                                                  "name": "rig A, inner race"},
+                           content=buffer.getvalue().encode(), headers={"content-type": "text/csv"})
+        assert submitted.status_code == 202, submitted.text
+        job = submitted.json()
+        assert job["kind"] == "analysis" and submitted.headers["Location"] == f"/v1/jobs/{job['id']}"
+        done = wait_for(c, job["id"])
+        assert done["status"] == "succeeded", done
+        result = c.get(f"/v1/jobs/{job['id']}/result").json()
+        assert result["analysis"]["diagnosis"]["label"] == "inner race"
+        assert result["characteristic_frequencies"]["bpfi"] == pytest.approx(54.087, rel=1e-3)
+        assert result["provenance"]["kind"] == "measured" and result["provenance"]["samples"] == x.size
+        pdf = c.get(f"/v1/jobs/{job['id']}/report.pdf")
+        assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
+        assert c.get(f"/v1/jobs/{job['id']}/figures/ses.png").content.startswith(b"\x89PNG")
+        with np.load(io.BytesIO(c.get(f"/v1/jobs/{job['id']}/signals").content)) as stored:
+            assert np.allclose(stored["acc_sensor"], x, rtol=1e-6, atol=1e-6 * np.abs(x).max())
+
+
+def test_wav_and_npz_uploads_are_read(base, measurement):
+    t, x = measurement
+    wav, npz = io.BytesIO(), io.BytesIO()
+    wavfile.write(wav, 20000, (x / np.abs(x).max()).astype(np.float32))
+    np.savez(npz, time=t, acc_sensor=x)
+    with httpx.Client(base_url=base, timeout=60) as c:
+        for fmt, content in (("wav", wav.getvalue()), ("npz", npz.getvalue())):
+            job = c.post("/v1/analyses", params={"format": fmt, "bearing": "paper", "speed_hz": 10, "report": False},
+                         content=content).json()
+            assert wait_for(c, job["id"])["status"] == "succeeded"
+            label = c.get(f"/v1/jobs/{job['id']}/result").json()["analysis"]["diagnosis"]["label"]
+            assert label == "inner race", fmt
+
+
+@pytest.mark.parametrize("params, content, field", [
+    ({"format": "npz", "bearing": "paper", "speed_hz": 10}, b"not a zip file", "body"),
+    ({"format": "csv", "bearing": "paper", "speed_hz": 10}, b"1\n2\n3\n", "body"),  # no time column, no rate
+    ({"format": "csv", "bearing": "nope", "speed_hz": 10}, b"time,x\n0,1\n", "bearing"),
+    ({"format": "xls", "bearing": "paper"}, b"", "format"),
+    ({"format": "csv", "bearing": "paper", "speed_hz": -1}, b"", "speed_hz"),
+])
+def test_a_malformed_upload_is_refused_with_the_field_and_queues_nothing(base, params, content, field):
+    with httpx.Client(base_url=base, timeout=60) as c:
+        before = len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"])
+        refused = c.post("/v1/analyses", params=params, content=content)
+        assert refused.status_code == 422 and refused.headers["content-type"] == "application/problem+json"
+        assert field in [e["field"] for e in refused.json()["errors"]], refused.json()
+        assert len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"]) == before
