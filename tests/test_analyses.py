@@ -82,3 +82,27 @@ def test_a_malformed_upload_is_refused_with_the_field_and_queues_nothing(base, p
         assert refused.status_code == 422 and refused.headers["content-type"] == "application/problem+json"
         assert field in [e["field"] for e in refused.json()["errors"]], refused.json()
         assert len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"]) == before
+
+
+def test_a_measurement_is_reported_beside_a_simulation_in_shaft_orders(base, measurement, tmp_path):
+    import subprocess
+
+    t, x = measurement
+    npz = io.BytesIO()
+    np.savez(npz, time=t, acc_sensor=x)
+    simulated = {"name": "inner race at 12 Hz", "defects": [{"location": "inner"}],
+                 "operation": {"mode": "prescribed", "speed_hz": 12}, "simulation": {"duration": 1.5, "sample_rate": 20000}}
+    with httpx.Client(base_url=base, timeout=60) as c:
+        reference = c.post("/v1/jobs", json={"scenario": simulated, "report": False}).json()
+        assert wait_for(c, reference["id"])["status"] == "succeeded"
+        unknown = c.post("/v1/analyses", params={"format": "npz", "bearing": "paper", "speed_hz": 10,
+                                                 "compare_with": "0" * 32}, content=npz.getvalue())
+        assert unknown.status_code == 422 and unknown.json()["errors"][0]["field"] == "compare_with"
+        job = c.post("/v1/analyses", params={"format": "npz", "bearing": "paper", "speed_hz": 10,
+                                             "compare_with": reference["id"]}, content=npz.getvalue()).json()
+        assert wait_for(c, job["id"])["status"] == "succeeded"
+        compare = c.get(f"/v1/jobs/{job['id']}/figures/compare.png")
+        assert compare.status_code == 200 and compare.content.startswith(b"\x89PNG")
+        (tmp_path / "r.pdf").write_bytes(c.get(f"/v1/jobs/{job['id']}/report.pdf").content)
+    text = subprocess.run(["pdftotext", str(tmp_path / "r.pdf"), "-"], capture_output=True, text=True).stdout
+    assert "inner race at 12 Hz" in text and "order of shaft speed" in text

@@ -32,6 +32,8 @@ class AnalysisRequest(BaseModel):
     unit: str = Field("m/s^2", max_length=20)
     name: str = Field("", max_length=200)
     report: bool = True
+    compare_with: str | None = Field(None, pattern="^[0-9a-f]{32}$", description="a succeeded simulation job "
+                                     "whose SES the report draws beside this one, in shaft orders")
 
 
 def read_upload(content: bytes, request: AnalysisRequest):
@@ -61,8 +63,24 @@ def analyse_upload(content: bytes, request: AnalysisRequest):
     return signal, analysis, entry
 
 
-def run_analysis(content: bytes, request: AnalysisRequest):
-    """What a worker does with an analysis job: the JobOutput of a measured signal."""
+def reference_analysis(signals: bytes, summary: dict):
+    """The analysis of a stored simulation (its signals NPZ and summary), for the comparison page."""
+    import io
+
+    from app.analysis import analyze
+
+    channel = summary["analysis"]["channel"]
+    with np.load(io.BytesIO(signals), allow_pickle=False) as stored:
+        x, t, scenario = stored[channel], stored["time"], json.loads(str(stored["scenario"]))
+    b = scenario["bearing"]
+    return analyze(x.astype(float), 1 / (t[1] - t[0]), n_balls=b["n_balls"], ball_diameter=b["ball_diameter"],
+                   pitch_diameter=b["pitch_diameter"], contact_angle_deg=b["contact_angle_deg"],
+                   speed_hz=summary["analysis"]["speed_hz"])
+
+
+def run_analysis(content: bytes, request: AnalysisRequest, reference=None):
+    """What a worker does with an analysis job: the JobOutput of a measured signal.  ``reference``
+    is (signals NPZ, summary, label) of the simulation to compare with."""
     from app.jobs.execute import JobOutput, pack_signals, render_artefacts
     from app.reports import ReportInput
 
@@ -76,9 +94,14 @@ def run_analysis(content: bytes, request: AnalysisRequest):
     if request.report:
         details = {"bearing": f"{entry.designation} ({entry.description})",
                    "speed": f"{analysis.speed_hz:.3f} Hz", "samples": f"{signal.x.size} at {signal.fs:g} Hz"}
+        compared = None
+        if reference is not None:
+            signals, reference_summary, label = reference
+            compared = (reference_analysis(signals, reference_summary), label)
+            details["compared with"] = label
         report = ReportInput(title=f"Measured signal: {request.name or signal.channel}", time=time, signal=signal.x,
                              channel=signal.channel, unit=request.unit, analysis=analysis, omega=signal.omega,
-                             details=details)
+                             details=details, reference=compared)
         artefacts = render_artefacts(report)
     channels = {"time": time, signal.channel: signal.x}
     if signal.omega is not None:
@@ -90,3 +113,18 @@ def run_analysis(content: bytes, request: AnalysisRequest):
 
 def request_json(request: AnalysisRequest) -> str:
     return json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))
+
+
+def stored_reference(factory, job_id: str):
+    """(signals, summary, label) of a succeeded simulation job, or None if it has none to compare with."""
+    from app.store.models import Job, Result
+
+    with factory() as session:
+        job, result = session.get(Job, job_id), session.get(Result, job_id)
+    if job is None or job.kind != "simulation" or result is None or result.signals is None:
+        return None
+    summary = json.loads(result.summary)
+    if "analysis" not in summary:
+        return None
+    name = json.loads(job.scenario).get("name") or "simulation"
+    return result.signals, summary, f"simulated: {name} (job {job_id[:8]})"

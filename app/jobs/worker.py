@@ -96,9 +96,11 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_don
 
     try:
         if job.kind == "analysis":
-            from app.jobs.measured import AnalysisRequest, run_analysis
+            from app.jobs.measured import AnalysisRequest, run_analysis, stored_reference
 
-            output = run_analysis(job.input, AnalysisRequest.model_validate_json(job.scenario))
+            request = AnalysisRequest.model_validate_json(job.scenario)
+            reference = stored_reference(factory, request.compare_with) if request.compare_with else None
+            output = run_analysis(job.input, request, reference)
         else:
             output = run_scenario(json.loads(job.scenario), progress, report=job.report)
     except SimulationCancelled:

@@ -14,7 +14,7 @@ from app.analysis.analyze import Analysis
 from app.analysis.envelope import amplitude_spectrum
 from app.analysis.faults import exclusive_scores
 from app.reports.figures import (
-    kurtogram_figure, operating_figure, ses_figure, spectrum_figure, time_trace_figure,
+    kurtogram_figure, operating_figure, ses_comparison_figure, ses_figure, spectrum_figure, time_trace_figure,
 )
 
 # Fixed metadata: the same input gives the same bytes.
@@ -41,6 +41,7 @@ class ReportInput:
     load: np.ndarray | None = None
     scenario: dict | None = None
     details: dict[str, str] = field(default_factory=dict)
+    reference: tuple[Analysis, str] | None = None  # a simulation to compare with, and its label
 
 
 def _scenario_rows(scenario: dict) -> list[tuple[str, str]]:
@@ -149,10 +150,12 @@ def report_figures(report: ReportInput) -> dict[str, Figure]:
         figures["operating"] = operating_figure(report.time, report.omega, report.load)
     if a.kurtogram is not None:
         figures["kurtogram"] = kurtogram_figure(a)
+    if report.reference is not None:
+        figures["compare"] = ses_comparison_figure(a, report.reference[0], report.title, report.reference[1])
     return figures
 
 
-PAGE_ORDER = ("time", "operating", "spectrum", "kurtogram", "ses")
+PAGE_ORDER = ("time", "operating", "spectrum", "kurtogram", "ses", "compare")
 
 
 def write_pdf(report: ReportInput, path: str | Path) -> int:

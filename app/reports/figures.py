@@ -157,3 +157,34 @@ def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax.grid(alpha=0.3)
     return fig
+
+
+def _in_orders(analysis: Analysis) -> tuple[np.ndarray, np.ndarray]:
+    x = analysis.spectrum_x if analysis.domain == "order" else analysis.spectrum_x / analysis.speed_hz
+    return x, analysis.spectrum
+
+
+def ses_comparison_figure(measured: Analysis, simulated: Analysis, measured_label: str,
+                          simulated_label: str) -> Figure:
+    """Measured and simulated squared envelope spectra on one axis of shaft orders, each scaled to
+    its own maximum (their units and levels differ), with the defect families' orders marked."""
+    fig, ax = _new()
+    orders = measured.frequencies.orders() if measured.domain == "frequency" else measured.frequencies
+    names = {"BPFO": orders.bpfo, "BPFI": orders.bpfi, "2xBSF": 2 * orders.bsf}
+    top = 5.3 * max(names.values())
+    for analysis, label, colour, width in ((measured, measured_label, "k", 0.8),
+                                           (simulated, simulated_label, "tab:orange", 0.8)):
+        x, y = _in_orders(analysis)
+        keep = (x > 0.2) & (x <= top)
+        ax.plot(x[keep], y[keep] / y[keep].max(), lw=width, color=colour, alpha=0.85, label=label)
+    for name, order in names.items():
+        for k in range(1, 6):
+            ax.axvline(k * order, color=FAMILY_COLOURS[name], ls="--", lw=0.8, alpha=0.6)
+        ax.plot([], [], color=FAMILY_COLOURS[name], ls="--", label=f"{name} harmonics, {order:.3f} orders")
+    ax.set(xlim=(0, top), ylim=(0, 1.1), xlabel="order of shaft speed",
+           ylabel="squared envelope amplitude / its maximum [-]",
+           title=f"measured ({measured.speed_hz:.2f} Hz, diagnosis {measured.diagnosis.label}) against simulated "
+                 f"({simulated.speed_hz:.2f} Hz, diagnosis {simulated.diagnosis.label})")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    return fig

@@ -13,7 +13,7 @@ from app.api.routes.jobs import Factory
 from app.api.schemas import JobView
 from app.core.config import get_settings
 from app.jobs import queue
-from app.jobs.measured import AnalysisRequest, read_upload
+from app.jobs.measured import AnalysisRequest, read_upload, stored_reference
 
 router = APIRouter(prefix="/v1/analyses", tags=["analyses"], responses=documented(401, 503))
 
@@ -37,6 +37,9 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
         lookup_bearing(params.bearing)
     except KeyError as exc:
         raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
+    if params.compare_with and await run_in_threadpool(stored_reference, factory, params.compare_with) is None:
+        message = "not a succeeded simulation job with an analysed, unpruned result"
+        raise Problem(422, f"compare_with: {message}", [{"field": "compare_with", "message": message}])
     try:
         await run_in_threadpool(read_upload, content, params)  # a malformed file is refused now, not later
     except AnalysisError as exc:
