@@ -70,6 +70,15 @@ def test_three_worker_hosts_share_sixty_jobs_and_survive_one_killed_midway(tmp_p
                                                                  Job.worker_id.like("host-b:%")))
                 hosts["host-b"].wait(timeout=10)
                 wait_until(lambda: statuses(c, ids)["succeeded"] == 60, 300, "all 60 jobs to succeed")
+
+                def registry_settled() -> bool:
+                    # The killed host silent, the two others seen within a lease: a loaded machine may
+                    # delay a survivor's heartbeat for a moment, so wait for it rather than race it.
+                    states = {w["host"]: w["state"] for w in c.get("/v1/workers").json() if w["state"] != "stopped"}
+                    return states.get("host-b") == "silent" and {states.get("host-a"), states.get("host-c")} <= {
+                        "idle", "busy"}
+
+                wait_until(registry_settled, 30, "the registry to show host-b silent and the others alive")
                 workers = {w["host"]: w for w in c.get("/v1/workers").json()}
                 metrics = c.get("/metrics").text
             with factory() as session:

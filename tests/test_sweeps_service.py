@@ -45,7 +45,8 @@ def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base, t
         early = c.get(f"/v1/sweeps/{view['id']}/dataset")
         if wait_sweep(c, view["id"])["status"] != "succeeded":
             pytest.fail(c.get(f"/v1/sweeps/{view['id']}/jobs").text)
-        assert early.status_code in (200, 409)  # 409 while members were unfinished
+        # Asked right after creation, with nine 0.5 s members queued: not finished yet.
+        assert early.status_code == 409 and "have not finished" in early.json()["detail"]
         done = c.get(f"/v1/sweeps/{view['id']}").json()
         assert done["progress"] == 1.0 and done["counts"]["succeeded"] == 9
         members = c.get(f"/v1/sweeps/{view['id']}/jobs").json()

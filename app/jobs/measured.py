@@ -115,16 +115,20 @@ def request_json(request: AnalysisRequest) -> str:
     return json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))
 
 
-def stored_reference(factory, job_id: str):
-    """(signals, summary, label) of a succeeded simulation job, or None if it has none to compare with."""
+def stored_reference(factory, job_id: str, with_signals: bool = True):
+    """(signals, summary, label) of a succeeded simulation job with an analysed, unpruned result, or
+    None.  ``with_signals=False`` only checks (the API does, before queueing): signals None."""
+    from sqlalchemy import select
+
     from app.store.models import Job, Result
 
-    with factory() as session:
-        job, result = session.get(Job, job_id), session.get(Result, job_id)
-    if job is None or job.kind != "simulation" or result is None or result.signals is None:
+    columns = [Job.kind, Job.scenario, Result.summary, Result.pruned_at] + ([Result.signals] if with_signals else [])
+    with factory() as session:  # a result exists only for a succeeded job
+        row = session.execute(select(*columns).join(Result, Result.job_id == Job.id).where(Job.id == job_id)).first()
+    if row is None or row.kind != "simulation" or row.pruned_at is not None:
         return None
-    summary = json.loads(result.summary)
+    summary = json.loads(row.summary)
     if "analysis" not in summary:
         return None
-    name = json.loads(job.scenario).get("name") or "simulation"
-    return result.signals, summary, f"simulated: {name} (job {job_id[:8]})"
+    name = json.loads(row.scenario).get("name") or "simulation"
+    return (row.signals if with_signals else None), summary, f"simulated: {name} (job {job_id[:8]})"

@@ -47,15 +47,22 @@ def request_hash(scenario: Scenario, priority: int, tags: list[str], report: boo
     return hashlib.sha256(body.encode()).hexdigest()
 
 
-def new_job(scenario: Scenario, *, priority: int = 0, tags: list[str] = (), owner_id: str | None = None,
-            max_attempts: int = 3, report: bool = True, idempotency_key: str | None = None,
-            digest: str | None = None, sweep_id: str | None = None, now: datetime | None = None) -> Job:
-    """A queued job (not yet added to a session)."""
-    return Job(id=uuid.uuid4().hex, status="queued", priority=priority, scenario=scenario.canonical_json(),
-               scenario_hash=scenario.content_hash(), tags=json.dumps(list(tags)), owner_id=owner_id,
+def new_job(scenario: Scenario, **fields) -> Job:
+    """A queued simulation job (not yet added to a session); ``fields`` as for :func:`_queued`."""
+    return _queued(scenario.canonical_json(), scenario.content_hash(), **fields)
+
+
+def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),
+            owner_id: str | None = None, max_attempts: int = 3, report: bool = True,
+            idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
+            now: datetime | None = None, kind: str = "simulation", content: bytes | None = None) -> Job:
+    """A queued job: ``document`` is the scenario (or an analysis's parameters), ``digest_of_input``
+    its content hash, ``digest`` the request hash of an idempotent submission."""
+    return Job(id=uuid.uuid4().hex, kind=kind, status="queued", priority=priority, scenario=document,
+               scenario_hash=digest_of_input, tags=json.dumps(list(tags)), owner_id=owner_id,
                idempotency_key=idempotency_key, request_hash=digest, attempts=0, max_attempts=max_attempts,
                progress=0.0, cancel_requested=False, created_at=now or utcnow(), report=report,
-               sweep_id=sweep_id)
+               sweep_id=sweep_id, input=content)
 
 
 def add_job(session: Session, job: Job, reuse: bool = True) -> None:
@@ -117,11 +124,8 @@ def submit_analysis(factory: sessionmaker[Session], content: bytes, request, *, 
     from app.jobs.measured import request_json
 
     parameters = request_json(request)
-    now = utcnow()
-    job = Job(id=uuid.uuid4().hex, kind="analysis", status="queued", priority=0, scenario=parameters,
-              scenario_hash=hashlib.sha256(parameters.encode() + content).hexdigest(), tags="[]", owner_id=owner_id,
-              attempts=0, max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=now,
-              report=request.report, input=content)
+    job = _queued(parameters, hashlib.sha256(parameters.encode() + content).hexdigest(), kind="analysis",
+                  content=content, owner_id=owner_id, max_attempts=max_attempts, report=request.report)
     with transaction(factory) as session:
         session.add(job)
     return job

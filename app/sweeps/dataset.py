@@ -25,6 +25,7 @@ import math
 import tempfile
 import zipfile
 from collections.abc import Iterable
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +74,10 @@ def write_dataset(path: str | Path, fmt: str, rows: Iterable[tuple[dict, dict[st
         raise ValueError(f"format must be one of {FORMATS}")
     path = Path(path)
     table: dict[str, list] = {}
-    with tempfile.TemporaryDirectory(prefix=".dataset-", dir=path.parent) as scratch:
+    samples = None
+    # HDF5 rows go straight into the file; NPZ rows into .npy files of a scratch folder first.
+    scratch_folder = tempfile.TemporaryDirectory(prefix=".dataset-", dir=path.parent) if fmt == "npz" else nullcontext()
+    with scratch_folder as scratch:
         store = _H5Rows(path, channels, n_members) if fmt == "h5" else _NpyRows(Path(scratch), channels, n_members)
         written = 0
         try:
@@ -81,6 +85,10 @@ def write_dataset(path: str | Path, fmt: str, rows: Iterable[tuple[dict, dict[st
                 missing = [c for c in channels if c not in data]
                 if missing:
                     raise DatasetError(f"job {row['job_id']} has no channel {', '.join(missing)}")
+                samples = samples or data["time"].size
+                if data["time"].size != samples:
+                    raise DatasetError(f"members differ in length ({samples} and {data['time'].size} samples): "
+                                       f"a dataset stacks one record length")
                 store.add(i, data)
                 for key in table.keys() | row.keys():
                     table.setdefault(key, [None] * i).append(row.get(key))
@@ -104,19 +112,15 @@ class _H5Rows:
         import h5py
 
         self.file = h5py.File(path, "w")
-        self.path, self.channels, self.n, self.samples = path, channels, n, None
+        self.path, self.channels, self.n = path, channels, n
 
     def add(self, i: int, data: dict) -> None:
-        samples = data["time"].size
-        if self.samples is None:
-            self.samples = samples
+        if i == 0:
+            samples = data["time"].size
             self.file.create_dataset("time", data=data["time"])
             for c in self.channels:
                 self.file.create_dataset(f"signals/{c}", shape=(self.n, samples), dtype=np.float32,
                                          chunks=(1, samples), compression="gzip", compression_opts=1, shuffle=True)
-        elif samples != self.samples:
-            raise DatasetError(f"members differ in length ({self.samples} and {samples} samples): a dataset "
-                               f"stacks one record length")
         for c in self.channels:
             self.file[f"signals/{c}"][i] = data[c].astype(np.float32)
 
@@ -136,20 +140,15 @@ class _NpyRows:
     """One disk-backed .npy per channel (memory-mapped), zipped into the NPZ at the end."""
 
     def __init__(self, scratch: Path, channels: list[str], n: int):
-        self.scratch, self.channels, self.n, self.samples, self.maps = scratch, channels, n, None, {}
+        self.scratch, self.channels, self.n, self.maps = scratch, channels, n, {}
         self.extras: dict[str, np.ndarray] = {}
 
     def add(self, i: int, data: dict) -> None:
-        samples = data["time"].size
-        if self.samples is None:
-            self.samples = samples
+        if i == 0:
             self.extras["time"] = data["time"]
             for c in self.channels:
                 self.maps[c] = np.lib.format.open_memmap(self.scratch / f"signals__{c}.npy", mode="w+",
-                                                         dtype=np.float32, shape=(self.n, samples))
-        elif samples != self.samples:
-            raise DatasetError(f"members differ in length ({self.samples} and {samples} samples): a dataset "
-                               f"stacks one record length")
+                                                         dtype=np.float32, shape=(self.n, data["time"].size))
         for c in self.channels:
             self.maps[c][i] = data[c]
 
@@ -171,35 +170,3 @@ class _NpyRows:
 
     def abort(self) -> None:
         self.maps.clear()
-
-
-def stored_rows(factory, entries: list[tuple], channels: list[str] | None):
-    """(channels, attrs, generator of rows) for stored jobs: ``entries`` are (job, member, repetition,
-    values); each member's signals are read from the database only when its row is written."""
-    import io
-
-    from app.store.models import Result
-
-    def result(job_id: str) -> Result:
-        with factory() as session:
-            return session.get(Result, job_id)
-
-    def signals(job_id: str) -> dict[str, np.ndarray]:
-        blob = result(job_id).signals
-        if blob is None:
-            raise DatasetError(f"the signals of job {job_id} were pruned by the retention policy")
-        with np.load(io.BytesIO(blob), allow_pickle=False) as stored:
-            return {k: stored[k] for k in stored.files if k not in ("scenario", "metadata")}
-
-    outputs = [json.loads(job.scenario)["outputs"] for job, *_ in entries]
-    if channels is None:  # the channels every member has, in the first member's order
-        channels = [c for c in outputs[0] if all(c in o for o in outputs)]
-    first = result(entries[0][0].id)
-    attrs = {"sample_rate": first.sample_rate, "engine_version": first.engine_version, "channels": channels,
-             "members": len(entries)}
-
-    def rows():
-        for job, member, repetition, values in entries:
-            yield labels(json.loads(job.scenario), job.id, member, repetition, values), signals(job.id)
-
-    return channels, attrs, rows()

@@ -1,19 +1,23 @@
 """Sweeps in the database: create one (every member validated first, then all its jobs in one
-transaction), follow it, cancel it, list its members."""
+transaction), follow it, cancel it, list its members, and read stored jobs as dataset rows."""
 
 from __future__ import annotations
 
+import io
 import json
 import uuid
 from dataclasses import dataclass
+
+import numpy as np
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.jobs import queue
-from app.store.db import transaction
-from app.store.models import Job, Sweep, SweepMember
 from app.scenario.models import Scenario
+from app.store.db import transaction
+from app.store.models import Job, Result, Sweep, SweepMember
+from app.sweeps.dataset import DatasetError, labels
 from app.sweeps.models import SweepRequest, expand
 
 FINISHED = ("succeeded", "failed", "cancelled")
@@ -90,19 +94,22 @@ def members(factory: sessionmaker[Session], sweep_id: str, status: str | None = 
 
 
 def outcomes(factory: sessionmaker[Session], sweep_id: str) -> list:
-    """Every member's outcome for the sweep report: values, the defect simulated, the analysis."""
+    """Every member's outcome for the sweep report: values, the defect simulated, the analysis
+    (one query: the summaries are small, the signals are not read)."""
     from app.reports.sweep import MemberOutcome
-    from app.store.models import Result
 
-    rows = []
-    for m, job in members(factory, sweep_id):
-        with factory() as session:
-            result = session.get(Result, job.id)
-        analysis = json.loads(result.summary).get("analysis") if result else None
-        defects = json.loads(job.scenario)["defects"]
-        rows.append(MemberOutcome(m.member, m.repetition, json.loads(m.values),
-                                  defects[0]["location"] if defects else "none", job.status, analysis))
-    return rows
+    query = (select(SweepMember, Job.scenario, Job.status, Result.summary)
+             .join(Job, Job.id == SweepMember.job_id).outerjoin(Result, Result.job_id == Job.id)
+             .where(SweepMember.sweep_id == sweep_id).order_by(SweepMember.member, SweepMember.repetition))
+    with factory() as session:
+        rows = session.execute(query).all()
+    found = []
+    for m, scenario, status, summary in rows:
+        defects = json.loads(scenario)["defects"]
+        found.append(MemberOutcome(m.member, m.repetition, json.loads(m.values),
+                                   defects[0]["location"] if defects else "none", status,
+                                   json.loads(summary).get("analysis") if summary else None))
+    return found
 
 
 def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]]:
@@ -124,3 +131,31 @@ def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]
     rows.append(("members", ", ".join(f"{n} {s}" for s, n in sorted(status.counts.items()))))
     log_paths = {p.path for p in request.parameters if p.range is not None and p.range.scale == "log"}
     return rows, log_paths
+
+
+def stored_rows(factory, entries: list[tuple], channels: list[str] | None):
+    """(channels, attrs, generator of rows) for stored jobs: ``entries`` are (job, member, repetition,
+    values); each member's signals are read from the database only when its row is written."""
+    def result(job_id: str) -> Result:
+        with factory() as session:
+            return session.get(Result, job_id)
+
+    def signals(job_id: str) -> dict[str, np.ndarray]:
+        blob = result(job_id).signals
+        if blob is None:
+            raise DatasetError(f"the signals of job {job_id} were pruned by the retention policy")
+        with np.load(io.BytesIO(blob), allow_pickle=False) as stored:
+            return {k: stored[k] for k in stored.files if k not in ("scenario", "metadata")}
+
+    outputs = [json.loads(job.scenario)["outputs"] for job, *_ in entries]
+    if channels is None:  # the channels every member has, in the first member's order
+        channels = [c for c in outputs[0] if all(c in o for o in outputs)]
+    first = result(entries[0][0].id)
+    attrs = {"sample_rate": first.sample_rate, "engine_version": first.engine_version, "channels": channels,
+             "members": len(entries)}
+
+    def rows():
+        for job, member, repetition, values in entries:
+            yield labels(json.loads(job.scenario), job.id, member, repetition, values), signals(job.id)
+
+    return channels, attrs, rows()

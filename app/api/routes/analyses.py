@@ -37,7 +37,7 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
         lookup_bearing(params.bearing)
     except KeyError as exc:
         raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
-    if params.compare_with and await run_in_threadpool(stored_reference, factory, params.compare_with) is None:
+    if params.compare_with and await run_in_threadpool(stored_reference, factory, params.compare_with, False) is None:
         message = "not a succeeded simulation job with an analysed, unpruned result"
         raise Problem(422, f"compare_with: {message}", [{"field": "compare_with", "message": message}])
     try:

@@ -20,7 +20,7 @@ from app.api.schemas import JobView, SweepMemberView, SweepView
 from app.core.config import get_settings
 from app.jobs import queue
 from app.sweeps import service
-from app.sweeps.dataset import DatasetError, stored_rows, write_dataset
+from app.sweeps.dataset import DatasetError, write_dataset
 from app.sweeps.models import SweepInvalid, SweepRequest
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], responses=documented(401, 503))
@@ -85,7 +85,7 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
     known = set(json.loads(entries[0][0].scenario)["outputs"])
     if wanted and (unknown := [c for c in wanted if c not in known]):
         raise Problem(422, f"channels: unknown {', '.join(unknown)}", [{"field": "channels", "message": "unknown"}])
-    names, stored_attrs, rows = stored_rows(factory, entries, wanted)
+    names, stored_attrs, rows = service.stored_rows(factory, entries, wanted)
     attrs = {**stored_attrs, **attrs}
     fd, path = tempfile.mkstemp(prefix="bench-dataset-", suffix=f".{fmt}")
     os.close(fd)
