@@ -6,7 +6,7 @@
    work a worker does for a sweep member (`run_scenario(..., report=False)`: simulate, analyse,
    pack the signals).
 2. The same sweep through a real `bench serve --no-auth --workers 2` on a fresh SQLite file: from
-   `POST /v1/sweeps` until every member has succeeded (warm workers, polled every 0.5 s).
+   `POST /v1/sweeps` until every member has succeeded (warm workers, polled every 0.1 s).
 3. `bench sweep --processes 2` on the same sweep (no server), timed as a command.
 4. Export: `GET /v1/sweeps/{id}/dataset` as HDF5 and NPZ, MB/s of the file received.
 """
@@ -54,7 +54,7 @@ def main():
         started = time.perf_counter()
         sweep = c.post("/v1/sweeps", json=body).json()
         while c.get(f"/v1/sweeps/{sweep['id']}").json()["status"] in ("queued", "running"):
-            time.sleep(0.5)
+            time.sleep(0.1)  # a cheap read; a coarser poll would add up to its period to the time
         served = time.perf_counter() - started
         exports = {}
         for fmt in ("h5", "npz"):

@@ -321,6 +321,10 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
         assert all(w["host"] == socket.gethostname() and w["id"].startswith(w["host"] + ":") for w in workers)
         for w in workers:
             assert samples[f'bench_worker_heartbeat_age_seconds{{worker="{w["id"]}",host="{w["host"]}"}}'] < 3
+            # One worker per core, each with one native thread (pools spinning beside each other
+            # cost 15 % of sweep throughput on 2 cores).
+            environment = open(f"/proc/{w['pid']}/environ", "rb").read().split(b"\0")
+            assert b"OMP_NUM_THREADS=1" in environment and b"OPENBLAS_NUM_THREADS=1" in environment
 
 
 def test_a_job_over_its_wall_time_limit_is_failed_and_old_signals_are_pruned(tmp_path):

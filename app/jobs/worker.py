@@ -26,6 +26,7 @@ import uuid
 from sqlalchemy.exc import InterfaceError, OperationalError
 
 from app.core.config import Settings, get_settings
+from app.core.processes import single_threaded_children
 from app.jobs import queue, registry
 
 log = logging.getLogger("bench.worker")
@@ -207,6 +208,7 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
 
     settings = get_settings()
     factory = session_factory(make_engine(database_url))
+    single_threaded_children()
     context = multiprocessing.get_context("spawn")
     stopping = {"flag": False}
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.core.processes import single_threaded_children
 from app.sweeps.dataset import labels, write_dataset
 from app.sweeps.models import SweepRequest, expand
 
@@ -36,6 +37,7 @@ def run_sweep(request: SweepRequest, output: str | Path, fmt: str, *, processes:
              "members": len(members), "sweep": request.model_dump_json()}
     scenarios = [m.scenario.canonical_json() for m in members]
     processes = max(1, min(processes or os.cpu_count() or 1, len(members)))
+    single_threaded_children()
     with multiprocessing.get_context("spawn").Pool(processes) as pool:
         # imap keeps the design order; each result is written as soon as it is its turn.
         results = pool.imap(_simulate, scenarios, chunksize=1)
