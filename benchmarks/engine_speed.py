@@ -1,6 +1,12 @@
-"""Engine speed against a plain SciPy model of the same equations, in one run.
+"""Engine speed against a plain SciPy model of the same equations and the RK4 kernel, in one run.
 
     .venv/bin/python benchmarks/engine_speed.py [--duration 1.0] [--repeats 3]
+
+Prints: (1) the exponential engine, the RK4 kernel and the SciPy baseline on the prescribed
+scenario below, each with its RMS error against a reference run (RK4 at 1.25 us); (2) the full
+coupled bench (drive + loading + bearing, default channels) with both integrators, errors against
+the engine at h / 4; (3) the cost's scaling with duration, number of balls and output rate; (4)
+cold and warm start-up of ``bench simulate``.
 
 Scenario: paper bearing, outer-race defect (Table 2), 10 Hz, -30 kN, prescribed speed and load,
 50 kHz output.  The baseline is what a user without this project would write: eq. 1 with the
@@ -10,10 +16,15 @@ start from the engine's static equilibrium, so their outputs are comparable samp
 """
 
 import argparse
+import json
 import math
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -72,41 +83,84 @@ def baseline(duration: float, fs: float):
     return sol.t, acc_x, sol.nfev
 
 
-def measure(duration: float, repeats: int) -> dict:
-    scenario = {**SCENARIO, "simulation": {**SCENARIO["simulation"], "duration": duration}}
-    simulate({**scenario, "simulation": {**scenario["simulation"], "duration": 0.01}})  # JIT / cache load
-    engine_runs = [simulate(scenario) for _ in range(repeats)]
-    engine = min(engine_runs, key=lambda r: r.wall_time)
+def best(scenario: dict, repeats: int):
+    """The fastest of ``repeats`` runs (after a short one that loads the compiled kernels)."""
+    simulate({**scenario, "simulation": {**scenario["simulation"], "duration": 0.01}})
+    return min((simulate(scenario) for _ in range(repeats)), key=lambda r: r.wall_time)
+
+
+def with_simulation(scenario: dict, **settings) -> dict:
+    return {**scenario, "simulation": {**scenario["simulation"], **settings}}
+
+
+def error(run, reference, channel: str, skip: int = 0) -> float:
+    """RMS of the difference from sample ``skip`` on, % of the reference's RMS."""
+    n = min(run[channel].size, reference[channel].size)
+    d = run[channel][skip:n] - reference[channel][skip:n]
+    return 100 * float(np.sqrt(np.mean(d**2) / np.mean(reference[channel][skip:n] ** 2)))
+
+
+def prescribed_table(duration: float, repeats: int) -> list[tuple]:
+    scenario = with_simulation(SCENARIO, duration=duration)
+    reference = simulate(with_simulation(scenario, integrator="rk4", internal_step=1.25e-6))
+    rows = []
+    for name, settings in (("exponential (ETDRK4, default)", {}), ("RK4 kernel", {"integrator": "rk4"})):
+        r = best(with_simulation(scenario, **settings), repeats)
+        rows.append((f"{name}, h = {r.internal_step * 1e6:g} us", r.wall_time / duration, error(r, reference, "acc_x")))
     started = time.perf_counter()
     t, acc_x, nfev = baseline(duration, 50000.0)
-    baseline_time = time.perf_counter() - started
-    diff = engine["acc_x"][: acc_x.size] - acc_x
-    rms_ref = np.sqrt(np.mean(acc_x**2))
-    return {
-        "duration": duration,
-        "engine_s_per_s": engine.wall_time / duration,
-        "engine_steps": engine.internal_steps,
-        "engine_step": engine.internal_step,
-        "baseline_s_per_s": baseline_time / duration,
-        "baseline_nfev": nfev,
-        "speedup": baseline_time / engine.wall_time,
-        "rms_difference": float(np.sqrt(np.mean(diff**2)) / rms_ref),
-        "rms_engine": float(np.sqrt(np.mean(engine["acc_x"] ** 2))),
-        "rms_baseline": float(rms_ref),
-    }
+    wall = time.perf_counter() - started
+    # The baseline's balls start rolling at t = 0, the engine's 60 ms before (its lead-in): the
+    # first 0.1 s differ by that start-up ringing, not by accuracy.
+    rows.append((f"SciPy solve_ivp RK45 ({nfev} right-hand sides; error after 0.1 s)", wall / duration,
+                 error({"acc_x": acc_x}, reference, "acc_x", skip=5000)))
+    return rows
 
 
-def coupling_cost(duration: float, repeats: int) -> dict:
-    """Bench mode (drive + loading + bearing, steady start) against prescribed, same operating point."""
-    timings = {}
-    for mode in ("prescribed", "bench"):
-        scenario = {**SCENARIO, "operation": {**SCENARIO["operation"], "mode": mode, "start": "steady"},
-                    "simulation": {**SCENARIO["simulation"], "duration": duration},
-                    "outputs": ["omega", "load", "acc_x", "acc_y", "acc_sensor"]}
-        simulate({**scenario, "simulation": {**scenario["simulation"], "duration": 0.01}})
-        timings[mode] = min(simulate(scenario).wall_time for _ in range(repeats))
-    timings["ratio"] = timings["bench"] / timings["prescribed"]
-    return timings
+BENCH = {"name": "benchmark: full coupled bench", "defects": [{"location": "outer"}],
+         "operation": {"mode": "bench", "speed_hz": 10, "load_n": -30000, "start": "steady"},
+         "simulation": {"sample_rate": 50000}}
+
+
+def bench_table(duration: float, repeats: int) -> list[tuple]:
+    scenario = with_simulation(BENCH, duration=duration)
+    rows = []
+    for name, settings in (("exponential (ETDRK4, default)", {}), ("RK4 kernel", {"integrator": "rk4"})):
+        r = best(with_simulation(scenario, **settings), repeats)
+        fine = simulate(with_simulation(scenario, **settings, internal_step=r.internal_step / 4))
+        worst = max(error(r, fine, c) for c in ("acc_x", "acc_y", "acc_sensor"))
+        rows.append((f"{name}, h = {r.internal_step * 1e6:g} us, {len(r.channels) - 1} channels",
+                     r.wall_time / duration, worst))
+    return rows
+
+
+def scaling(repeats: int) -> list[tuple]:
+    rows = []
+    for duration in (1, 4, 16):
+        rows.append((f"duration {duration} s", best(with_simulation(BENCH, duration=duration), repeats).wall_time / duration))
+    for balls in (8, 12, 16):
+        scenario = {**with_simulation(BENCH, duration=1.0),
+                    "bearing": {"n_balls": balls, "ball_diameter": 0.00794 * 9 / balls}}
+        rows.append((f"{balls} balls", best(scenario, repeats).wall_time))
+    for rate in (10000, 20000, 50000, 100000):
+        r = best(with_simulation(BENCH, duration=1.0, sample_rate=rate), repeats)
+        rows.append((f"output {rate / 1000:g} kHz (h = {r.internal_step * 1e6:.3g} us)", r.wall_time))
+    return rows
+
+
+def start_up() -> dict:
+    """Wall time of `bench simulate` on a 10 ms scenario: with an empty kernel cache, then again."""
+    with tempfile.TemporaryDirectory() as folder:
+        spec = Path(folder) / "s.json"
+        spec.write_text(json.dumps(with_simulation(BENCH, duration=0.01)))
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(folder) / "cache")}
+        times = {}
+        for name in ("cold", "warm"):
+            started = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "app.cli", "simulate", str(spec), "-o", str(Path(folder) / "o.npz"),
+                            "-q"], env=env, check=True)
+            times[name] = time.perf_counter() - started
+        return times
 
 
 def main():
@@ -114,20 +168,22 @@ def main():
     parser.add_argument("--duration", type=float, default=1.0, help="simulated seconds (default 1)")
     parser.add_argument("--repeats", type=int, default=3, help="engine runs, best taken (default 3)")
     args = parser.parse_args()
-    m = measure(args.duration, args.repeats)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}")
-    print(f"scenario: outer race, 10 Hz, -30 kN, {args.duration:g} s at 50 kHz, one core")
-    print("| model | wall s per simulated s | right-hand sides | speed-up |")
-    print("|---|---|---|---|")
-    print(f"| this engine (numba RK4, h = {m['engine_step'] * 1e6:.1f} us) | {m['engine_s_per_s']:.3f} | "
-          f"{4 * m['engine_steps']} | {m['speedup']:.0f}x |")
-    print(f"| SciPy solve_ivp RK45 baseline | {m['baseline_s_per_s']:.2f} | {m['baseline_nfev']} | 1x |")
-    print(f"RMS of acc_x: engine {m['rms_engine']:.4g}, baseline {m['rms_baseline']:.4g} m/s^2; "
-          f"RMS difference {100 * m['rms_difference']:.2f} % of the baseline's RMS")
-    c = coupling_cost(args.duration, args.repeats)
-    print(f"coupling: bench mode {c['bench'] / args.duration:.3f} s/s, prescribed "
-          f"{c['prescribed'] / args.duration:.3f} s/s: bench costs {100 * (c['ratio'] - 1):+.0f} %")
+          f"Python {platform.python_version()}\n")
+    print(f"prescribed: outer race, 10 Hz, -30 kN, {args.duration:g} s at 50 kHz, acc_x, one core\n")
+    print("| model | wall s per simulated s | RMS error vs RK4 at 1.25 us, % |\n|---|---|---|")
+    for name, cost, err in prescribed_table(args.duration, args.repeats):
+        print(f"| {name} | {cost:.3f} | {err:.2f} |")
+    print(f"\nfull coupled bench: outer race, steady start, 10 Hz, -30 kN, {args.duration:g} s at 50 kHz\n")
+    print("| integrator | wall s per simulated s | worst vibration channel vs h / 4, % |\n|---|---|---|")
+    for name, cost, err in bench_table(args.duration, args.repeats):
+        print(f"| {name} | {cost:.3f} | {err:.2f} |")
+    print("\nscaling, full coupled bench, exponential integrator\n")
+    print("| case | wall s per simulated s |\n|---|---|")
+    for name, cost in scaling(args.repeats):
+        print(f"| {name} | {cost:.3f} |")
+    t = start_up()
+    print(f"\nbench simulate, 10 ms: cold (empty kernel cache) {t['cold']:.1f} s, warm {t['warm']:.1f} s")
 
 
 if __name__ == "__main__":

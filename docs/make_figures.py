@@ -182,12 +182,15 @@ def static_deflection(rows):
 
 def convergence(rows):
     for location in ("outer", "inner", "ball"):
+        scenario = {"operation": {"mode": "prescribed"}, "defects": [{"location": location}],
+                    "simulation": {"duration": 0.5}, "outputs": ["acc_x"]}
+        h = simulate({**scenario, "simulation": {"duration": 0.01}}).internal_step  # the automatic step
         values = []
-        for h in (5e-6, 2.5e-6, 1.25e-6):
-            r = simulate({"operation": {"mode": "prescribed"}, "defects": [{"location": location}],
-                          "simulation": {"duration": 0.5, "internal_step": h}, "outputs": ["acc_x"]})
+        for step in (h, h / 2, h / 4):
+            r = simulate({**scenario, "simulation": {"duration": 0.5, "internal_step": step}})
             values.append(float(np.sqrt(np.mean(r["acc_x"] ** 2))))
-        rows.append((f"convergence, {location}: RMS acc_x at h = 5 / 2.5 / 1.25 µs",
+        steps = " / ".join(f"{1e6 * x:g}" for x in (h, h / 2, h / 4))
+        rows.append((f"convergence, {location}: RMS acc_x at h = {steps} µs",
                      "change < 1 % per halving", "", " / ".join(f"{v:.4f}" for v in values),
                      f"{100 * (values[0] / values[1] - 1):+.3f} %, {100 * (values[1] / values[2] - 1):+.3f} %"))
 

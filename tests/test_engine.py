@@ -24,24 +24,53 @@ def rms(x):
     return float(np.sqrt(np.mean(x**2)))
 
 
+@pytest.mark.parametrize("integrator", ["exponential", "rk4"])
 @pytest.mark.parametrize("location", ["outer", "inner", "ball"])
-def test_halving_the_internal_step_changes_the_rms_of_acc_x_by_less_than_1_percent(location):
-    runs = [simulate(prescribed([DEFECTS[location]], simulation={"duration": 0.3, "internal_step": h},
-                                outputs=["acc_x"]))
+def test_halving_the_internal_step_changes_the_rms_of_acc_x_by_less_than_1_percent(location, integrator):
+    runs = [simulate(prescribed([DEFECTS[location]], outputs=["acc_x"],
+                                simulation={"duration": 0.3, "internal_step": h, "integrator": integrator}))
             for h in (5e-6, 2.5e-6)]
     assert runs[0].internal_step == 5e-6 and runs[1].internal_step == 2.5e-6
     coarse, fine = (rms(r["acc_x"]) for r in runs)
     assert abs(coarse / fine - 1) < 0.01
 
 
-def test_the_default_step_is_within_a_percent_of_a_four_times_finer_one():
-    scenario = prescribed([DEFECTS["outer"]], simulation={"duration": 0.3}, outputs=["acc_x", "acc_sensor"])
+VIBRATION = ["acc_x", "acc_y", "acc_pedestal_x", "acc_pedestal_y", "acc_sensor", "fx", "fy"]
+EVERY_DEFECT = {
+    "healthy": [],
+    "outer": [{"location": "outer"}],
+    "inner": [{"location": "inner"}],
+    "ball": [{"location": "ball"}],
+    "outer hr1": [{"location": "outer", "shape": "hr1"}],
+    "outer hr3": [{"location": "outer", "length": 0.004, "width": 0.002, "shape": "hr3"}],
+    "outer hr4": [{"location": "outer", "width": 0.01, "shape": "hr4"}],
+    "outer and inner": [{"location": "outer"}, {"location": "inner", "angle_deg": 90}],
+}
+
+
+@pytest.mark.parametrize("mode", ["prescribed", "bench"])
+@pytest.mark.parametrize("defect", list(EVERY_DEFECT))
+def test_the_default_step_is_within_a_percent_of_a_four_times_finer_one(defect, mode):
+    operation = {"mode": mode, "speed_hz": 12, "load_n": -30000, **({"start": "steady"} if mode == "bench" else {})}
+    scenario = {"defects": EVERY_DEFECT[defect], "operation": operation, "outputs": VIBRATION,
+                "simulation": {"duration": 0.12, "sample_rate": 50000}}
     default = simulate(scenario)
     scenario["simulation"]["internal_step"] = default.internal_step / 4
     fine = simulate(scenario)
-    for channel in ("acc_x", "acc_sensor"):
+    for channel in VIBRATION:
         error = rms(default[channel] - fine[channel]) / rms(fine[channel])
-        assert error < 0.01, channel
+        assert error < 0.01, (channel, error)
+
+
+def test_defect_edges_are_located_so_a_ball_spall_converges_where_rk4_does_not():
+    scenario = prescribed([DEFECTS["ball"]], simulation={"duration": 0.12}, outputs=["acc_y"])
+    runs = {h: simulate({**scenario, "simulation": {**scenario["simulation"], "internal_step": h}})
+            for h in (10e-6, 5e-6, 2.5e-6)}
+    rk4 = {h: simulate({**scenario, "simulation": {**scenario["simulation"], "internal_step": h,
+                                                   "integrator": "rk4"}}) for h in (5e-6, 1.25e-6)}
+    exponential = rms(runs[10e-6]["acc_y"] - runs[2.5e-6]["acc_y"]) / rms(runs[2.5e-6]["acc_y"])
+    stepped_over = rms(rk4[5e-6]["acc_y"] - rk4[1.25e-6]["acc_y"]) / rms(rk4[1.25e-6]["acc_y"])
+    assert exponential < 0.01 < stepped_over
 
 
 def test_same_scenario_and_seed_give_the_same_bits():
@@ -153,8 +182,8 @@ def test_measurement_noise_has_the_requested_snr():
 
 
 def test_progress_is_reported_and_returning_false_cancels():
-    seen = []
-    simulate(prescribed(simulation={"duration": 0.3}), progress=seen.append)
+    seen = []  # one report per chunk of CHUNK_STEPS steps (0.33 s at 20 us)
+    simulate(prescribed(simulation={"duration": 1.5}), progress=seen.append)
     assert len(seen) > 3 and seen == sorted(seen) and seen[-1] == 1.0
     calls = []
 
@@ -163,26 +192,34 @@ def test_progress_is_reported_and_returning_false_cancels():
         return fraction < 0.5
 
     with pytest.raises(SimulationCancelled, match="cancelled at t ="):
-        simulate(prescribed(simulation={"duration": 0.3}), progress=stop_at_half)
+        simulate(prescribed(simulation={"duration": 1.5}), progress=stop_at_half)
     assert calls[-1] >= 0.5 and calls[-1] < 1.0
 
 
 def test_a_diverging_simulation_stops_with_when_and_why():
     # A resonator 100x stiffer with the step forced to 10 us is beyond RK4's stability limit.
     scenario = prescribed(bearing={"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}},
-                          simulation={"duration": 0.5, "internal_step": 1e-5})
+                          simulation={"duration": 0.5, "internal_step": 1e-5, "integrator": "rk4"})
     # It blows up within the 60 ms lead-in that precedes t = 0 (negative times).
     with pytest.raises(SimulationDiverged, match=r"diverged at t = -?0\.\d+ s") as info:
         simulate(scenario)
     assert -0.07 < info.value.time < 0.01
 
 
-def test_a_stiffer_resonator_gets_a_smaller_automatic_step():
+def test_a_stiffer_resonator_gets_a_smaller_rk4_step_and_the_same_exponential_one():
     stiff = {"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}}
-    default = simulate(prescribed(simulation={"duration": 0.01}))
-    r = simulate(prescribed(bearing=stiff, simulation={"duration": 0.01}))
+    rk4 = {"duration": 0.01, "integrator": "rk4"}
+    default = simulate(prescribed(simulation=rk4))
+    r = simulate(prescribed(bearing=stiff, simulation=rk4))
     assert r.internal_step < default.internal_step / 5
     assert np.all(np.isfinite(r["acc_sensor"]))
+    # The exponential integrator solves the resonator exactly: same step, still accurate.
+    scenario = prescribed([DEFECTS["outer"]], bearing=stiff, simulation={"duration": 0.1}, outputs=["acc_sensor"])
+    coarse = simulate(scenario)
+    assert coarse.internal_step == simulate(prescribed(simulation={"duration": 0.01})).internal_step == 20e-6
+    scenario["simulation"]["internal_step"] = coarse.internal_step / 4
+    fine = simulate(scenario)
+    assert rms(coarse["acc_sensor"] - fine["acc_sensor"]) < 0.01 * rms(fine["acc_sensor"])
 
 
 def test_decimation_passes_the_band_and_rejects_what_would_alias():
@@ -246,8 +283,9 @@ def test_a_slipping_bearing_under_a_small_load_starts_at_rest():
                             simulation={"duration": 0.01}, outputs=["acc_y", "acc_x"]))
     # Under -100 N the pedestal sags more than the shaft: the upper balls carry the load.  The
     # equilibrium is solved with the offsets of those zones, so nothing jumps at t = 0 (the y
-    # acceleration was 2.3e-3 m/s^2 when the zones were guessed from the load alone).
-    assert abs(r["acc_y"][0]) < 1e-5
+    # acceleration was 2.3e-3 m/s^2 when the zones were guessed from the load alone; 1e-5 with
+    # RK4, 4e-5 with the exponential integrator, against some 100 m/s^2 under a defect).
+    assert abs(r["acc_y"][0]) < 1e-4
     assert np.abs(r["acc_x"]).max() < 0.01
 
 

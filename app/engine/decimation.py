@@ -72,6 +72,13 @@ class Decimator:
 
     def push(self, block: np.ndarray, start: int) -> None:
         """Append internal samples ``block[:, i]`` with global indices ``start + i``."""
+        if self.factor == 1:  # one step per output sample: the samples themselves, no buffer
+            lo = max(self.next_out, start - self.first)
+            hi = min(self.n_out, start + block.shape[1] - self.first)
+            if hi > lo:
+                self.out[:, lo:hi] = block[:, lo + self.first - start:hi + self.first - start]
+                self.next_out = hi
+            return
         if self._buffer is None:
             pad = np.repeat(block[:, :1], self.half, axis=1)
             self._buffer = np.concatenate([pad, block], axis=1)

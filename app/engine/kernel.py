@@ -104,10 +104,10 @@ def ball_releases(theta_s, p, race, balldef, offsets, release):
         lead = wrap(cage - start)
         for j in range(offsets.size):
             phi = lead + offsets[j]
-            while phi >= TWO_PI:
-                phi -= TWO_PI
-            while phi < 0.0:
-                phi += TWO_PI
+            # Selects, not loops: no data-dependent branch.
+            phi = phi - TWO_PI if phi >= TWO_PI else phi
+            phi = phi - TWO_PI if phi >= TWO_PI else phi
+            phi = phi + TWO_PI if phi < 0.0 else phi
             if phi < span:
                 release[j] += race_release(phi, span, race[r, R_DEPTH], int(race[r, R_SHAPE]),
                                            race[r, R_PHI1], race[r, R_PHI2])
@@ -137,8 +137,8 @@ def contact_forces(u, v, theta_s, p, race, balldef, offsets, cos_off, sin_off, r
     for j in range(offsets.size):
         c = cc * cos_off[j] - sc * sin_off[j]
         s = sc * cos_off[j] + cc * sin_off[j]
-        delta = u * c + v * s - clearance - release[j]
-        f = kb * delta * math.sqrt(delta) if delta > 0.0 else 0.0
+        delta = max(u * c + v * s - clearance - release[j], 0.0)
+        f = kb * delta * math.sqrt(delta)  # branch-free: which balls are loaded is unpredictable
         force[j] = f
         fx += f * c
         fy += f * s
@@ -173,7 +173,11 @@ def pid(error, integral, filtered, q, c):
 @njit(cache=True, error_model="numpy", inline="always")
 def friction_sign(omega):
     """sign(omega), smoothed over FRICTION_SPEED so the torque is continuous through standstill."""
-    return math.tanh(omega / FRICTION_SPEED)
+    x = omega / FRICTION_SPEED
+    # tanh(x) rounds to +-1 exactly beyond |x| = 19.1: then skip the call.
+    if abs(x) > 20.0:
+        return math.copysign(1.0, x)
+    return math.tanh(x)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -227,7 +231,7 @@ def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dy
     return force, shaft
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                 offsets, cos_off, sin_off, release, force, dydt, aux):
     """Right-hand side of eq. 1, and of the drive and loading in bench mode.
@@ -255,6 +259,12 @@ def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
     dydt[9] = (-mr * g - rr * (y[9] - y[8]) - kr * (y[4] - y[3])) / mr
     dydt[10] = omega
     return fx, fy, load, omega
+
+
+# The same function inlined, for the exponential kernel's four stages (about 15 % of its time
+# was the calls).  Elsewhere it is called: without reference counts (_nrt=False) a call is cheap,
+# and inlining it into the RK4 pieces of edge steps too made the first compilation take minutes.
+derivatives_inline = njit(cache=True, error_model="numpy", inline="always")(derivatives.py_func)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -300,9 +310,83 @@ def update_slip(theta_s, load, p, base, eps_table, in_zone, passes, eps, offsets
             sin_off[j] = math.sin(offset)
 
 
-@njit(cache=True, error_model="numpy", nogil=True)  # heartbeat threads run meanwhile
+@njit(cache=True, error_model="numpy", inline="always")
+def rk4_stages(t, h, y, k1, k2, k3, k4, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+               offsets, cos_off, sin_off, release, force, aux):
+    """Advance ``y`` in place by one RK4 step of h from t, given k1 = f(t, y)."""
+    n = y.size
+    half = 0.5 * h
+    for c in range(n):
+        tmp[c] = y[c] + half * k1[c]
+    derivatives(t + half, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                offsets, cos_off, sin_off, release, force, k2, aux)
+    for c in range(n):
+        tmp[c] = y[c] + half * k2[c]
+    derivatives(t + half, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                offsets, cos_off, sin_off, release, force, k3, aux)
+    for c in range(n):
+        tmp[c] = y[c] + h * k3[c]
+    derivatives(t + h, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                offsets, cos_off, sin_off, release, force, k4, aux)
+    for c in range(n):
+        y[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def state_status(y, limit):
+    """STATUS_OK, or STATUS_NOT_FINITE / STATUS_RUNAWAY for a state that has diverged."""
+    total = 0.0
+    for c in range(y.size):
+        total += y[c]
+    if not math.isfinite(total):
+        return STATUS_NOT_FINITE
+    # Relative displacements only: the absolute ones include the static sag, which a large
+    # load or a soft support legitimately makes large.
+    if abs(y[0] - y[2]) > limit or abs(y[1] - y[3]) > limit or abs(y[4] - y[3]) > limit:
+        return STATUS_RUNAWAY
+    return STATUS_OK
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def record_sample(record, i, y, dydt, fx, fy, load, omega, aux, release, force, rig_rows):
+    """Column i of ``record``: the channels at state ``y`` with right-hand side ``dydt`` (see
+    :func:`integrate_chunk` for the rows).  The accelerations come from ``dydt``: no extra
+    evaluation, no finite differences."""
+    record[0, i] = omega
+    record[1, i] = load
+    record[2, i] = dydt[5] - dydt[7]
+    record[3, i] = dydt[6] - dydt[8]
+    record[4, i] = dydt[7]
+    record[5, i] = dydt[8]
+    record[6, i] = dydt[9]
+    for c in range(5):
+        record[7 + c, i] = y[c]
+    record[12, i] = fx
+    record[13, i] = fy
+    if rig_rows > 0:
+        record[N_RECORD, i] = y[S_CURRENT]
+        record[N_RECORD + 1, i] = aux[0]
+        record[N_RECORD + 2, i] = y[S_MOTOR_SPEED]
+        record[N_RECORD + 3, i] = aux[2]
+        record[N_RECORD + 4, i] = aux[3]
+        record[N_RECORD + 5, i] = aux[1]
+        record[N_RECORD + 6, i] = y[S_FLOW]
+        record[N_RECORD + 7, i] = y[S_PRESSURE]
+        record[N_RECORD + 8, i] = y[S_PISTON]
+        record[N_RECORD + 9, i] = y[S_PISTON_SPEED]
+        record[N_RECORD + 10, i] = aux[4]
+    ball_row = N_RECORD + rig_rows
+    nb = release.size
+    if record.shape[0] > ball_row:
+        for j in range(nb):
+            record[ball_row + j, i] = release[j]
+            record[ball_row + nb + j, i] = force[j]
+
+
+@njit(cache=True, error_model="numpy", nogil=True, _nrt=False)  # heartbeat threads run meanwhile
 def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows):
+                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows,
+                    work, ball_work, aux):
     """Advance ``y`` in place by ``n_steps`` RK4 steps of ``h`` s from t = step0 h.
 
     Column i of ``record`` receives the channels at t = (step0 + i) h, before step i: the
@@ -314,76 +398,21 @@ def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v
     (status, steps): STATUS_OK and n_steps, or the failure status and the number of the step
     (1-based within the chunk) after which the state was non-finite or ran away.
     """
-    n = y.size
-    nb = base.size
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
-    release = np.empty(nb)
-    force = np.empty(nb)
-    aux = np.zeros(5)
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    release, force = ball_work[0], ball_work[1]
     bench = p[P_BENCH] > 0.0
-    record_rig = rig_rows > 0
-    ball_row = N_RECORD + rig_rows
-    record_balls = record.shape[0] > ball_row
     limit = p[P_MAX_DISPLACEMENT]
-    half = 0.5 * h
     for i in range(n_steps):
         t = (step0 + i) * h
         load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
         update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1, aux)
-        record[0, i] = omega
-        record[1, i] = load
-        record[2, i] = k1[5] - k1[7]
-        record[3, i] = k1[6] - k1[8]
-        record[4, i] = k1[7]
-        record[5, i] = k1[8]
-        record[6, i] = k1[9]
-        for c in range(5):
-            record[7 + c, i] = y[c]
-        record[12, i] = fx
-        record[13, i] = fy
-        if record_rig:
-            record[N_RECORD, i] = y[S_CURRENT]
-            record[N_RECORD + 1, i] = aux[0]
-            record[N_RECORD + 2, i] = y[S_MOTOR_SPEED]
-            record[N_RECORD + 3, i] = aux[2]
-            record[N_RECORD + 4, i] = aux[3]
-            record[N_RECORD + 5, i] = aux[1]
-            record[N_RECORD + 6, i] = y[S_FLOW]
-            record[N_RECORD + 7, i] = y[S_PRESSURE]
-            record[N_RECORD + 8, i] = y[S_PISTON]
-            record[N_RECORD + 9, i] = y[S_PISTON_SPEED]
-            record[N_RECORD + 10, i] = aux[4]
-        if record_balls:
-            for j in range(nb):
-                record[ball_row + j, i] = release[j]
-                record[ball_row + nb + j, i] = force[j]
+        record_sample(record, i, y, k1, fx, fy, load, omega, aux, release, force, rig_rows)
 
-        for c in range(n):
-            tmp[c] = y[c] + half * k1[c]
-        derivatives(t + half, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, k2, aux)
-        for c in range(n):
-            tmp[c] = y[c] + half * k2[c]
-        derivatives(t + half, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, k3, aux)
-        for c in range(n):
-            tmp[c] = y[c] + h * k3[c]
-        derivatives(t + h, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, k4, aux)
-        total = 0.0
-        for c in range(n):
-            y[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
-            total += y[c]
-        if not math.isfinite(total):
-            return STATUS_NOT_FINITE, i + 1
-        # Relative displacements only: the absolute ones include the static sag, which a large
-        # load or a soft support legitimately makes large.
-        if abs(y[0] - y[2]) > limit or abs(y[1] - y[3]) > limit or abs(y[4] - y[3]) > limit:
-            return STATUS_RUNAWAY, i + 1
+        rk4_stages(t, h, y, k1, k2, k3, k4, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                   offsets, cos_off, sin_off, release, force, aux)
+        status = state_status(y, limit)
+        if status != STATUS_OK:
+            return status, i + 1
     return STATUS_OK, n_steps

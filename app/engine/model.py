@@ -295,3 +295,9 @@ def narrowest_crossing(model: BearingModel) -> float:
     for row in model.ball_defects:
         times.append(min(row[B_SPAN_OUTER], row[B_SPAN_INNER]) / (p[P_SPIN_RATIO] * omega))
     return min(times)
+
+
+def has_jumps(model: BearingModel) -> bool:
+    """True if a released deformation jumps at a defect's edge: a ball spall, or a race defect
+    of shape Hr1 (rectangular).  The other shapes start and end continuously."""
+    return model.ball_defects.shape[0] > 0 or bool(np.any(model.race_defects[:, R_SHAPE] == HR1))

@@ -13,21 +13,23 @@ import numpy as np
 
 from app.engine.decimation import Decimator, antialias_taps
 from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
+from app.engine.exponential import integrate_chunk_exponential
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.kernel import (
     N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, integrate_chunk,
     profile_value, update_slip,
 )
 from app.engine.measurement import add_noise
+from app.engine.splitting import exponential_operators, linear_part
 from app.engine.model import (
-    MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, fastest_decay, highest_mode,
+    MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, fastest_decay, has_jumps, highest_mode,
     lead_in_time, narrowest_crossing,
 )
 from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
-ENGINE_VERSION = "0.3.0"
+ENGINE_VERSION = "0.4.0"
 
 # Largest internal step, s, and the step per radian of the stiffest mode.  With the defaults the
 # stiffest mode is the resonator against the pedestal (~16 kHz); omega_max h = 0.55 (about 11 RK4
@@ -35,6 +37,13 @@ ENGINE_VERSION = "0.3.0"
 # (docs/validation.md, convergence).  A ball must also take several steps to cross a defect, or
 # the impact times are quantised to the step (a narrow defect at high speed).
 MAX_INTERNAL_STEP = 5e-6
+# The exponential integrator solves the stiff linear modes exactly; its step is set by the
+# contact's nonlinearity and the defects (convergence study in docs/validation.md).
+EXPONENTIAL_MAX_STEP = 20e-6
+# A release that jumps (ball spall, rectangular race defect) needs an internal grid finer than
+# the output's: its edges are located and averaged over their sample's cell, but at one step per
+# output sample the jump's alias above the output's Nyquist frequency is not filtered away.
+EXPONENTIAL_JUMP_STEP = 10e-6
 STEP_PER_RADIAN = 0.55
 STEPS_PER_DEFECT_CROSSING = 10
 DECAY_STEP = 1.5  # lambda h for the fastest real mode: inside RK4's stability limit of 2.78
@@ -105,12 +114,27 @@ class StepPlan:
     n_out: int
 
 
+def largest_step(scenario: Scenario, model: BearingModel) -> float:
+    """The internal step the integrator may take, s, before rounding to the output period."""
+    sim = scenario.simulation
+    if sim.internal_step:
+        return sim.internal_step
+    crossing = narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING
+    if sim.integrator == "exponential":
+        return min(EXPONENTIAL_JUMP_STEP if has_jumps(model) else EXPONENTIAL_MAX_STEP, crossing)
+    return min(rk4_stable_step(model), crossing)
+
+
+def rk4_stable_step(model: BearingModel) -> float:
+    """RK4's step for the stiffest modes, s: accuracy for the oscillatory, stability for the real."""
+    decay = fastest_decay(model)
+    return min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model),
+               DECAY_STEP / decay if decay > 0 else math.inf)
+
+
 def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
     sim = scenario.simulation
-    decay = fastest_decay(model)
-    max_step = sim.internal_step or min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model),
-                                        narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING,
-                                        DECAY_STEP / decay if decay > 0 else math.inf)
+    max_step = largest_step(scenario, model)
     factor = max(1, math.ceil(1.0 / (sim.sample_rate * max_step) - 1e-9))
     if factor > MAX_STEPS_PER_SAMPLE:
         raise UnsupportedScenario(
@@ -168,6 +192,20 @@ def _rig_start(scenario: Scenario, model: BearingModel, y, omega0, load0, offset
         return rig_steady_state(model, omega0, load0, math.hypot(fx, fy))
     except RuntimeError as exc:
         raise UnsupportedScenario(f"operation.start 'steady': {exc}") from None
+
+
+def _linearisation_state(model: BearingModel, y: np.ndarray, load0: float, bench: bool) -> np.ndarray:
+    """Where L is taken: the bearing's static equilibrium under the largest load of the profile
+    (the contact is stiffest there), the drive and loading in their initial state."""
+    load = float(model.load_v[np.argmax(np.abs(model.load_v))])
+    if bench:
+        load = steady_load(model, load)
+    if abs(load) <= abs(load0):
+        return y.copy()
+    offsets = model.ball_base_angles
+    state = y.copy()
+    state[:N_STATE] = static_equilibrium(model, load, offsets, np.cos(offsets), np.sin(offsets))
+    return state
 
 
 def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None = None) -> SimulationResult:
@@ -235,14 +273,25 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     ball_row = N_RECORD + rig_rows
     wants_balls = rows.size > 0 and rows.max() >= ball_row
     record = np.empty((ball_row + (2 * n_b if wants_balls else 0), CHUNK_STEPS))
+    arguments = (p, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
+                 model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
+                 in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows)
+    # Scratch arrays, owned here: the kernels allocate nothing (they run without reference counting).
+    work, ball_work, aux = np.empty((10, y.size)), np.empty((2, n_b)), np.zeros(5)
+    if scenario.simulation.integrator == "exponential":
+        ops = exponential_operators(linear_part(model, _linearisation_state(model, y, load0, bench)), plan.h)
+        averaged = np.zeros(record.shape[0])  # rows whose jumps are averaged over the sample's cell
+        averaged[rows[filtered]] = 1.0
+        arguments += (ops.linear, ops.state, ops.forcing, rk4_stable_step(model), averaged,
+                      work, ball_work, np.zeros((record.shape[0], 3)), aux)
+        kernel = integrate_chunk_exponential
+    else:
+        arguments += (work, ball_work, aux)
+        kernel = integrate_chunk
     step = first_step
     while step < total_steps:
         n = min(CHUNK_STEPS, total_steps - step)
-        status, done = integrate_chunk(
-            y, step, n, plan.h, p, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
-            model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
-            in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows,
-        )
+        status, done = kernel(y, step, n, plan.h, *arguments)
         if status != STATUS_OK:
             t_fail = (step + done) * plan.h
             why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else

@@ -248,9 +248,14 @@ class SimulationSettings(_Model):
     internal_step: float | None = Field(
         None,
         ge=1e-8,
-        le=1e-5,
+        le=1e-4,
         description="internal integration step, s (null = automatic); rounded down so that it "
         "divides the output period",
+    )
+    integrator: Literal["exponential", "rk4"] = Field(
+        "exponential",
+        description="exponential: ETDRK4 with the stiff linear modes solved exactly (about 20 us "
+        "steps); rk4: classical Runge-Kutta (about 5 us steps), kept as a reference",
     )
 
     @model_validator(mode="after")

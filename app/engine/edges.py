@@ -1,0 +1,59 @@
+"""Where a step crosses a defect's edge, so that the integrator can stop there (numba, inline).
+
+A race defect of shape Hr1 and every ball spall release their depth at once: the right-hand side
+jumps when a ball reaches an edge, and a step across the jump is only first-order accurate (a
+ball spall at 20 us steps: 7 % RMS error, against 0.2 % without defects).  Every edge is a known
+angle: a ball is ``phi`` past a race defect's leading edge (edges at phi = 0 and span), a spall's
+spin angle is ``spin`` (edges at 0, span_outer, pi and pi + span_inner).  Both move linearly with
+the shaft angle, so the fraction of a step at which the first edge is crossed follows from the
+shaft's advance over the step.
+"""
+
+import math
+
+from numba import njit
+
+from app.engine.kernel import TWO_PI, wrap
+from app.engine.model import (
+    B_PHASE, B_SPAN_INNER, B_SPAN_OUTER, P_CAGE_RATIO, P_SPIN_RATIO, R_INNER, R_SPAN, R_START,
+)
+
+NO_EDGE = 2.0  # returned when no edge is crossed (any value > 1)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _crossing(angle, advance, edge, first):
+    """Smaller of ``first`` and the fraction of ``advance`` at which ``angle`` (in [0, 2 pi))
+    moving by ``advance`` (rad, |advance| < pi) reaches ``edge`` or ``edge`` +- 2 pi."""
+    for shift in (-TWO_PI, 0.0, TWO_PI):
+        target = edge + shift
+        if advance > 0.0 and angle < target <= angle + advance:
+            first = min(first, (target - angle) / advance)
+        elif advance < 0.0 and angle + advance <= target < angle:
+            first = min(first, (target - angle) / advance)
+    return first
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def first_edge(theta_s, advance, p, race, balldef, offsets):
+    """Fraction of a step over which the shaft turns from ``theta_s`` by ``advance`` rad at which
+    a ball first reaches a defect's edge; NO_EDGE if none does."""
+    first = NO_EDGE
+    cage = p[P_CAGE_RATIO] * theta_s
+    for r in range(race.shape[0]):
+        inner = race[r, R_INNER] > 0.0
+        start = race[r, R_START] + (theta_s if inner else 0.0)
+        rate = p[P_CAGE_RATIO] - (1.0 if inner else 0.0)  # d phi / d theta_s
+        lead = wrap(cage - start)
+        for j in range(offsets.size):
+            phi = wrap(lead + offsets[j])
+            first = _crossing(phi, rate * advance, 0.0, first)
+            first = _crossing(phi, rate * advance, race[r, R_SPAN], first)
+    for d in range(balldef.shape[0]):
+        spin = wrap(p[P_SPIN_RATIO] * theta_s + balldef[d, B_PHASE])
+        spin_advance = p[P_SPIN_RATIO] * advance
+        first = _crossing(spin, spin_advance, 0.0, first)
+        first = _crossing(spin, spin_advance, balldef[d, B_SPAN_OUTER], first)
+        first = _crossing(spin, spin_advance, math.pi, first)
+        first = _crossing(spin, spin_advance, math.pi + balldef[d, B_SPAN_INNER], first)
+    return first
