@@ -22,6 +22,8 @@ COPY app ./app
 RUN make install EXTRAS= PYTHON=python3.11
 
 USER bench
+# The compiled kernels into the image's cache: containers start warm (about 40 s at build).
+RUN make kernels EXTRAS= PYTHON=python3.11
 EXPOSE 8000
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s \
     CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=2)" || exit 1

@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-stamp
 EXTRAS ?= test
 SPEC := .$(if $(EXTRAS),[$(EXTRAS)])
 
-.PHONY: install run test bench figures clean
+.PHONY: install kernels run test bench figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required"'
@@ -18,12 +18,18 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# Compile the numba kernels into their on-disk cache once (about 40 s on a new checkout; a second
+# or so to load afterwards), so that the service's and the tests' processes start warm instead of
+# each compiling at once.
+kernels: install
+	$(PY) -c 'from app.jobs.execute import warm_up; warm_up()'
+
 # The whole service for one local user: API on http://127.0.0.1:8000 without API keys (loopback
 # only), worker processes, SQLite under var/ (migrated on start).  Ctrl-C stops it.
-run: install
+run: kernels
 	$(VENV)/bin/bench serve --no-auth --host 127.0.0.1 --port 8000
 
-test: install
+test: kernels
 	$(PY) -m pytest -q
 
 bench: install

@@ -194,7 +194,7 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
         load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
         update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives_inline(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                                          offsets, cos_off, sin_off, release, force, f, aux)
+                                                 offsets, cos_off, sin_off, release, force, f, aux)
         record_sample(record, i, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
         if pending:  # a jump in this sample's cell, located in the step before (edge_step)
             for r in range(averaged.size):
@@ -216,14 +216,14 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
             a[k] = ey[k]
         add_product(forcing_ops, M_P2, n1, a, FIRST_FORCED, 1.0)
         derivatives_inline(t + half, a, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, f, aux)
+                           offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, a, L, n2)
 
         for k in range(n):
             b[k] = ey[k]
         add_product(forcing_ops, M_P2, n2, b, FIRST_FORCED, 1.0)
         derivatives_inline(t + half, b, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, f, aux)
+                           offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, b, L, n3)
 
         product(state_ops, M_E2, a, c)
@@ -231,7 +231,7 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
             w[k] = 2.0 * n3[k] - n1[k]
         add_product(forcing_ops, M_P2, w, c, FIRST_FORCED, 1.0)
         derivatives_inline(t + h, c, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    offsets, cos_off, sin_off, release, force, f, aux)
+                           offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, c, L, n4)
 
         product(state_ops, M_E, y, w)

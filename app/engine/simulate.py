@@ -13,18 +13,18 @@ import numpy as np
 
 from app.engine.decimation import Decimator, antialias_taps
 from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
-from app.engine.exponential import integrate_chunk_exponential
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
+from app.engine.exponential import integrate_chunk_exponential
 from app.engine.kernel import (
     N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, integrate_chunk,
     profile_value, update_slip,
 )
 from app.engine.measurement import add_noise
-from app.engine.splitting import exponential_operators, linear_part
 from app.engine.model import (
     MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, fastest_decay, has_jumps, highest_mode,
     lead_in_time, narrowest_crossing,
 )
+from app.engine.splitting import exponential_operators, linear_part
 from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
 
