@@ -25,8 +25,8 @@ from numba import njit
 
 from app.engine.edges import first_edge
 from app.engine.kernel import (
-    N_STATE, N_STATE_BENCH, STATUS_OK, derivatives, derivatives_inline, load_spring_force, profile_value, record_sample, rk4_stages,
-    state_status, update_slip,
+    N_STATE, N_STATE_BENCH, STATUS_OK, derivatives, derivatives_inline, load_spring_force, profile_value,
+    record_sample, rk4_stages, state_status, update_slip,
 )
 from app.engine.model import P_BENCH, P_MAX_DISPLACEMENT
 from app.engine.splitting import N_BEARING, TORSION
@@ -40,11 +40,9 @@ FIRST_FORCED = 5  # N is zero in the displacement rows 0-4
 EDGE_GAP = 1e-6  # of h: how far before and after its edge a piece ends and the next begins
 
 
-# The blocks have compile-time bounds (BLOCKS): the compiler unrolls and vectorises the
-# products, which it does not for bounds read from an array (0.061 against 0.11 s per simulated
-# second in prescribed mode).
-
-
+# The products' bounds are compile-time constants (N_BEARING, TORSION): the compiler unrolls and
+# vectorises them, which it did not for bounds read from an array (0.061 against 0.11 s per
+# simulated second in prescribed mode).
 @njit(cache=True, error_model="numpy", inline="always")
 def add_block(MT, m, x, out, start, first, end, sign):
     """out[start:end] += sign M[m, start:end, first:end] x[first:end], column by column from the
@@ -120,8 +118,9 @@ def rk4_span(t, length, rk4_step, y, work, p, q, speed_t, speed_v, load_t, load_
 @njit(cache=True, error_model="numpy", _nrt=False)
 def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, p, q, speed_t, speed_v, load_t,
               load_v, race, balldef, offsets, cos_off, sin_off, release, force, aux):
-    """One step of h across defect edges, by RK4 steps of at most ``rk4_step`` that end just past
-    each edge (``app.engine.edges``): the jump is located, not stepped over.
+    """One step of h across defect edges (``app.engine.edges``) by RK4 steps of at most
+    ``rk4_step``, in pieces that end at the edges: each jump is located, not stepped over.  ``f``
+    holds f(t, y) on entry, and f just past the last edge on return.
 
     RK4, because the exponential operators exist for h only; ``rk4_step`` is RK4's stable step.
     The pieces stop EDGE_GAP h short of each edge and restart EDGE_GAP h past it, so that no
@@ -171,8 +170,6 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, 
                 record[r, i] += (0.5 - at) * jump
             else:
                 jumps[r, 0] -= (at - 0.5) * jump
-    derivatives(t + h, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                offsets, cos_off, sin_off, release, force, f, aux)
 
 
 @njit(cache=True, error_model="numpy", nogil=True, _nrt=False)  # heartbeat threads run meanwhile

@@ -26,14 +26,18 @@ Tricks, each cheap to verify:
   side, so every RK stage sees the same ODE and the result is deterministic.
 * Accelerations and contact forces are recorded from the first RK stage, which evaluates the
   right-hand side at the sample point anyway: no finite differences, no extra evaluation.
-* Helpers are ``inline="always"``: called as functions, numba increments and decrements the
-  reference count of every array argument on every call, which cost 60 % of the run time.
-  ``error_model="numpy"`` drops the zero-division checks of the divisions (a division by zero gives
-  inf/NaN, which the divergence check reports).
+* No reference counting: the kernels are compiled with ``_nrt=False`` and use scratch arrays the
+  caller owns, so they allocate nothing.  With counting on, numba incremented and decremented the
+  count of every array handed to a helper, atomically: 57 % of the run time under perf.  Small
+  helpers are ``inline="always"``; ``derivatives`` is called (a call is cheap without counts),
+  and inlined only in the exponential kernel's four stages (``derivatives_inline``).
+* ``error_model="numpy"`` drops the zero-division checks of the divisions (a division by zero
+  gives inf/NaN, which the divergence check reports).
 
-The kernel runs ``n_steps`` steps per call and keeps all state in arrays owned by the caller, so
-the caller can report progress, stop between chunks, and later couple drive and loading states
-into the same loop.
+The kernels run ``n_steps`` steps per call and keep all state in arrays owned by the caller, so
+the caller can report progress and stop between chunks.  This module holds the right-hand side
+and the RK4 kernel (``simulation.integrator = "rk4"``); the default exponential kernel is in
+``app.engine.exponential``.
 """
 
 import math
@@ -104,10 +108,10 @@ def ball_releases(theta_s, p, race, balldef, offsets, release):
         lead = wrap(cage - start)
         for j in range(offsets.size):
             phi = lead + offsets[j]
-            # Selects, not loops: no data-dependent branch.
-            phi = phi - TWO_PI if phi >= TWO_PI else phi
-            phi = phi - TWO_PI if phi >= TWO_PI else phi
-            phi = phi + TWO_PI if phi < 0.0 else phi
+            while phi >= TWO_PI:
+                phi -= TWO_PI
+            while phi < 0.0:
+                phi += TWO_PI
             if phi < span:
                 release[j] += race_release(phi, span, race[r, R_DEPTH], int(race[r, R_SHAPE]),
                                            race[r, R_PHI1], race[r, R_PHI2])
@@ -137,8 +141,8 @@ def contact_forces(u, v, theta_s, p, race, balldef, offsets, cos_off, sin_off, r
     for j in range(offsets.size):
         c = cc * cos_off[j] - sc * sin_off[j]
         s = sc * cos_off[j] + cc * sin_off[j]
-        delta = max(u * c + v * s - clearance - release[j], 0.0)
-        f = kb * delta * math.sqrt(delta)  # branch-free: which balls are loaded is unpredictable
+        delta = u * c + v * s - clearance - release[j]
+        f = kb * delta * math.sqrt(delta) if delta > 0.0 else 0.0
         force[j] = f
         fx += f * c
         fy += f * s

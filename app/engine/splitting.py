@@ -6,16 +6,15 @@ need not be exact: it only has to hold the stiff, linear dynamics, so that what 
 slow.  Here L is the Jacobian of f at the static equilibrium under the largest load, of the
 healthy bearing, averaged over one ball spacing of cage angle.  It holds the resonator on the
 pedestal (~16 kHz, the mode that sets RK4's 5 us step), the supports, the Hertz contact
-linearised, the damped torsional shaft (~8e4 1/s) and the rest of the drive and loading
-linearised.  N is left with the contact's nonlinearity and the defects, which vary on the
-time scale of a ball crossing a defect, not of the stiffest mode.
+linearised and, in bench mode, the damped torsional shaft (~8e4 1/s).  N is left with the
+contact's nonlinearity and the defects, which vary on the time scale of a ball crossing a
+defect, not of the stiffest mode.
 
-Two structural choices keep L cheap to apply.  It takes no derivative with respect to the shaft
-angle: the contact force depends on it only through the ball passage, periodically.  And it has
-no terms between the bearing (states 0-9), the shaft angle and drive (10-16) and the loading
-(17-23): between the bearing and the rest they are the friction torque and the radial load,
-one-way and slow; drive and loading are not coupled.  L is therefore block diagonal, and so are
-its matrix functions.
+L keeps only two diagonal blocks (:func:`blocks`): the bearing and the torsional shaft.  It takes
+no derivative with respect to the shaft angle (the contact force depends on it only through the
+ball passage, periodically), none between the bearing and the rig (the friction torque and the
+radial load: one-way and slow), and none for the slow rig states, which ETDRK4 then integrates as
+classical RK4 with diagonal matrices.
 """
 
 from __future__ import annotations
@@ -42,8 +41,9 @@ RELATIVE_STEP = 1e-7  # central differences: relative to the state, plus ABSOLUT
 ABSOLUTE_STEP = 1e-10
 
 
-def jacobian(model: BearingModel, t: float, y: np.ndarray) -> np.ndarray:
-    """d f / d y of the full right-hand side at (t, y), by central differences."""
+def jacobian(model: BearingModel, t: float, y: np.ndarray, columns) -> np.ndarray:
+    """d f / d y of the full right-hand side at (t, y) by central differences, in the given
+    columns (the others zero)."""
     n = y.size
     n_b = model.n_balls
     offsets = model.ball_base_angles.copy()
@@ -57,8 +57,8 @@ def jacobian(model: BearingModel, t: float, y: np.ndarray) -> np.ndarray:
                     model.race_defects, model.ball_defects, offsets, cos_off, sin_off, *scratch, out, aux)
         return out
 
-    jac = np.empty((n, n))
-    for c in range(n):
+    jac = np.zeros((n, n))
+    for c in columns:
         dy = RELATIVE_STEP * abs(y[c]) + ABSOLUTE_STEP
         up, down = y.copy(), y.copy()
         up[c] += dy
@@ -72,15 +72,15 @@ def linear_part(model: BearingModel, y_equilibrium: np.ndarray) -> np.ndarray:
     healthy = dataclasses.replace(model, race_defects=np.zeros((0, 7)), ball_defects=np.zeros((0, 6)))
     n = y_equilibrium.size
     spacing = 2 * np.pi / (model.n_balls * model.params[P_CAGE_RATIO])  # shaft angle per ball pitch
+    inside = np.zeros((n, n), dtype=bool)
+    for block in blocks(n):
+        inside[block, block] = True
+    columns = np.flatnonzero(inside.any(axis=0))  # the shaft angle's is not among them
     L = np.zeros((n, n))
     for k in range(CAGE_SAMPLES):
         y = y_equilibrium.copy()
         y[10] = k * spacing / CAGE_SAMPLES
-        L += jacobian(healthy, 0.0, y) / CAGE_SAMPLES
-    L[:, 10] = 0.0
-    inside = np.zeros((n, n), dtype=bool)
-    for block in blocks(n):
-        inside[block, block] = True
+        L += jacobian(healthy, 0.0, y, columns) / CAGE_SAMPLES
     L[~inside] = 0.0
     # The displacements' rates are the velocities, exactly: then N is exactly zero in those rows.
     L[:5, :] = 0.0
@@ -92,8 +92,8 @@ def linear_part(model: BearingModel, y_equilibrium: np.ndarray) -> np.ndarray:
 class ExponentialOperators:
     """What the exponential kernel applies per step of h (ETDRK4, Cox and Matthews 2002).
 
-    Dense arrays [matrix, n, n], of which the kernel reads the diagonal :func:`blocks` and, for
-    the other states, the diagonal.
+    Dense arrays, transposed ([matrix, column, row]: the kernel multiplies column by column), of
+    which the kernel reads the diagonal :func:`blocks` and, for the other states, the diagonal.
 
     linear : [L], to form N = f - L y
     state : e^{hL}, e^{hL/2}, applied to states
@@ -140,7 +140,6 @@ def exponential_operators(L: np.ndarray, h: float) -> ExponentialOperators:
         state[:, block, block] = E, E2
         forcing[:, block, block] = (0.5 * h * half_phi1, h * (phi1 - 3 * phi2 + 4 * phi3),
                                     h * (2 * phi2 - 4 * phi3), h * (4 * phi3 - phi2))
-    # Transposed ([matrix, column, row]): the kernel multiplies column by column.
     transposed = (lambda a: np.ascontiguousarray(a.transpose(0, 2, 1)))
     return ExponentialOperators(linear=transposed(L[np.newaxis]), state=transposed(state),
                                 forcing=transposed(forcing))
