@@ -112,6 +112,56 @@ def case_a(rows):
     save(fig, "case_a.png")
 
 
+def corrections(rows):
+    """What the two corrections to the paper change in case A (docs/validation.md): the ball
+    spall's contact window, and the released depth of a race defect with the race's curvature."""
+    spin = 2 * math.pi * 10.0 * (0.03932 / (2 * 0.00794)) * (1 - (0.00794 / 0.03932) ** 2)
+    w, d_b, d_o = 0.003, 0.00794, 0.03932 + 0.00794
+    for window, ratio in (("rolling", 1.0), ("paper", d_b / d_o)):
+        scenario = example("case_a_ball", duration=1.0, sample_rate=200000)
+        scenario["defects"][0]["window"] = window
+        scenario["outputs"] = ["acc_x", "ball_release_4"]
+        r = simulate(scenario)
+        release = r["ball_release_4"]
+        outer = release.max() if window == "paper" else np.min(release[release > 0])
+        lengths = [e - s for s, e in pulses(release, r["time"]) if np.isclose(release[int(round(s * 2e5))], outer)]
+        theory = 2 * math.asin(w / d_b) * ratio / spin
+        rms = float(np.sqrt(np.mean(r["acc_x"] ** 2)))
+        rows.append((f"A ball, window {window}: the spall on the outer race (RMS acc_x {rms:.1f} m/s²)",
+                     f"{1e3 * theory:.3f} ms", "", f"{1e3 * np.median(lengths):.3f} ms",
+                     f"{100 * (np.median(lengths) / theory - 1):+.2f} %"))
+    for location in ("outer", "inner"):
+        values = {}
+        for rule in ("geometric", "paper"):
+            scenario = example(f"case_a_{location}", duration=1.0)
+            scenario["defects"][0]["depth_rule"] = rule
+            scenario["outputs"] = ["acc_x"]
+            values[rule] = float(np.sqrt(np.mean(simulate(scenario)["acc_x"] ** 2)))
+        rows.append((f"A {location}: RMS acc_x, geometric depth against eq. 36's", "", "",
+                     f"{values['geometric']:.2f} / {values['paper']:.2f} m/s²",
+                     f"{100 * (values['geometric'] / values['paper'] - 1):+.1f} %"))
+
+
+def slip_spread(rows):
+    """Spread of the impact spacing under random slip (eq. 6-7) against phi sqrt(1/6) / 2 / (2 pi / n_b)."""
+    for n_balls, slip in ((9, {"angle": 0.01}), (9, {"angle": 0.02}), (9, {"angle": 0.05}), (9, {}), (16, {}),
+                          (9, {"spread": 0.03})):
+        pitch = n_balls * 0.00794 / math.pi * 1.6
+        scenario = {"operation": {"mode": "prescribed"}, "defects": [{"location": "outer"}],
+                    "bearing": {"n_balls": n_balls, "pitch_diameter": pitch, "slip": {"mode": "random", **slip}},
+                    "simulation": {"duration": 2.0, "sample_rate": 50000},
+                    "outputs": [f"ball_release_{j}" for j in range(1, n_balls + 1)]}
+        r = simulate(scenario)
+        starts = np.sort([a for j in range(1, n_balls + 1) for a, _ in pulses(r[f"ball_release_{j}"], r["time"])])
+        spacing = np.diff(starts)[1:-1]
+        angle = load_scenario(scenario).bearing.slip.slip_angle(n_balls)
+        theory = angle * math.sqrt(1 / 6) / 2 / (2 * math.pi / n_balls)
+        given = f"angle {slip['angle']:g} rad" if "angle" in slip else f"spread {100 * slip.get('spread', 0.015):g} % ({angle:.3f} rad)"
+        rows.append((f"random slip, {n_balls} balls, {given}: spread of the impact spacing",
+                     f"{100 * theory:.2f} %", "", f"{100 * np.std(spacing) / np.mean(spacing):.2f} %",
+                     f"{100 * (np.std(spacing) / np.mean(spacing) / theory - 1):+.1f} %"))
+
+
 def case_b(rows):
     scenario = example("case_b_two_outer", duration=2.0, sample_rate=50000)
     scenario["outputs"] = ["acc_x", "acc_sensor"] + [f"ball_release_{j}" for j in range(1, 10)]
@@ -339,6 +389,8 @@ def main():
                      f"{100 * (value / float(theory) - 1):+.4f} %"))
     static_deflection(rows)
     case_a(rows)
+    corrections(rows)
+    slip_spread(rows)
     case_b(rows)
     case_c(rows)
     convergence(rows)

@@ -67,7 +67,7 @@ def test_missing_scenario_file_is_a_clear_error(tmp_path):
 def test_a_diverging_simulation_exits_1_without_a_file(tmp_path):
     scenario = {"operation": {"mode": "prescribed"},
                 "simulation": {"duration": 0.2, "internal_step": 1e-5, "integrator": "rk4"},
-                "bearing": {"resonator": {"mass": 1, "damping": 9424.8, "stiffness": 8.8826e11}}}
+                "bearing": {"resonator": {"mass": 1, "damping": 9424.8, "stiffness": 3.9e11}}}
     path = tmp_path / "d.json"
     path.write_text(json.dumps(scenario))
     done = bench("simulate", str(path), "-o", str(tmp_path / "o.npz"), "-q")

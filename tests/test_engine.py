@@ -62,15 +62,17 @@ def test_the_default_step_is_within_a_percent_of_a_four_times_finer_one(defect, 
         assert error < 0.01, (channel, error)
 
 
-def test_defect_edges_are_located_so_a_ball_spall_converges_where_rk4_does_not():
+def test_defect_edges_are_located_so_a_ball_spall_converges_under_both_integrators():
     scenario = prescribed([DEFECTS["ball"]], simulation={"duration": 0.12}, outputs=["acc_y"])
     runs = {h: simulate({**scenario, "simulation": {**scenario["simulation"], "internal_step": h}})
             for h in (10e-6, 5e-6, 2.5e-6)}
     rk4 = {h: simulate({**scenario, "simulation": {**scenario["simulation"], "internal_step": h,
                                                    "integrator": "rk4"}}) for h in (5e-6, 1.25e-6)}
     exponential = rms(runs[10e-6]["acc_y"] - runs[2.5e-6]["acc_y"]) / rms(runs[2.5e-6]["acc_y"])
-    stepped_over = rms(rk4[5e-6]["acc_y"] - rk4[1.25e-6]["acc_y"]) / rms(rk4[1.25e-6]["acc_y"])
-    assert exponential < 0.01 < stepped_over
+    # RK4 locates the edges too (engine 0.5): stepped over, its error was 2.6 % at 5 us.
+    located = rms(rk4[5e-6]["acc_y"] - rk4[1.25e-6]["acc_y"]) / rms(rk4[1.25e-6]["acc_y"])
+    assert exponential < 0.01 and located < 0.005
+    assert rms(runs[2.5e-6]["acc_y"] - rk4[1.25e-6]["acc_y"]) < 0.002 * rms(rk4[1.25e-6]["acc_y"])
 
 
 def test_same_scenario_and_seed_give_the_same_bits():
@@ -197,8 +199,8 @@ def test_progress_is_reported_and_returning_false_cancels():
 
 
 def test_a_diverging_simulation_stops_with_when_and_why():
-    # A resonator 100x stiffer with the step forced to 10 us is beyond RK4's stability limit.
-    scenario = prescribed(bearing={"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}},
+    # A resonator at 99 kHz with the step forced to 10 us is beyond RK4's stability limit.
+    scenario = prescribed(bearing={"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 3.9e11}},
                           simulation={"duration": 0.5, "internal_step": 1e-5, "integrator": "rk4"})
     # It blows up within the 60 ms lead-in that precedes t = 0 (negative times).
     with pytest.raises(SimulationDiverged, match=r"diverged at t = -?0\.\d+ s") as info:
@@ -206,17 +208,18 @@ def test_a_diverging_simulation_stops_with_when_and_why():
     assert -0.07 < info.value.time < 0.01
 
 
-def test_a_stiffer_resonator_gets_a_smaller_rk4_step_and_the_same_exponential_one():
-    stiff = {"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 8.8826e11}}
+def test_a_stiffer_resonator_gets_a_smaller_rk4_step_and_a_larger_exponential_one():
+    stiff = {"resonator": {"mass": 1.0, "damping": 9424.8, "stiffness": 3.9e11}}  # 99 kHz
     rk4 = {"duration": 0.01, "integrator": "rk4"}
     default = simulate(prescribed(simulation=rk4))
     r = simulate(prescribed(bearing=stiff, simulation=rk4))
     assert r.internal_step < default.internal_step / 5
     assert np.all(np.isfinite(r["acc_sensor"]))
-    # The exponential integrator solves the resonator exactly: same step, still accurate.
+    # The exponential integrator solves the resonator exactly; what the mode puts into the
+    # remainder N still sets its step (app.engine.stepping), about three times RK4's.
     scenario = prescribed([DEFECTS["outer"]], bearing=stiff, simulation={"duration": 0.1}, outputs=["acc_sensor"])
     coarse = simulate(scenario)
-    assert coarse.internal_step == simulate(prescribed(simulation={"duration": 0.01})).internal_step == 20e-6
+    assert coarse.internal_step > 2.5 * r.internal_step and "107 kHz" in coarse.metadata["step_limited_by"]
     scenario["simulation"]["internal_step"] = coarse.internal_step / 4
     fine = simulate(scenario)
     assert rms(coarse["acc_sensor"] - fine["acc_sensor"]) < 0.01 * rms(fine["acc_sensor"])
@@ -279,7 +282,7 @@ def test_each_ball_enters_the_load_zone_once_per_cage_turn():
 
 def test_a_slipping_bearing_under_a_small_load_starts_at_rest():
     r = simulate(prescribed(operation={"mode": "prescribed", "load_n": -100},
-                            bearing={"slip": {"mode": "fixed", "fraction": 1.0}},
+                            bearing={"slip": {"mode": "fixed", "angle": 0.01, "fraction": 1.0}},
                             simulation={"duration": 0.01}, outputs=["acc_y", "acc_x"]))
     # Under -100 N the pedestal sags more than the shaft: the upper balls carry the load.  The
     # equilibrium is solved with the offsets of those zones, so nothing jumps at t = 0 (the y
@@ -304,7 +307,9 @@ def test_a_narrow_defect_at_high_speed_is_crossed_in_several_steps():
 
 
 def test_a_heavy_load_is_not_mistaken_for_a_runaway():
-    r = simulate(prescribed(operation={"mode": "prescribed", "load_n": -5e5},
+    r = simulate(prescribed(operation={"mode": "prescribed", "load_n": -2e5},
+                            bearing={"shaft": {"mass": 3.2638, "damping": 1376.8, "stiffness": 1e7},
+                                     "pedestal": {"mass": 6.638, "damping": 2210.7, "stiffness": 2e6}},
                             simulation={"duration": 0.02}, outputs=["ys", "yp"]))
     assert r["yp"].mean() < -5e-3  # the static sag alone is over 5 mm
 

@@ -104,7 +104,8 @@ def test_case_c_rectangular_release_lasts_2_53_ms_and_each_edge_gives_an_impulse
     assert theory == pytest.approx(2.53e-3, rel=0.002)
     assert end - start == pytest.approx(theory, rel=0.05)
     inside = r["ball_release_7"][(r["time"] >= start) & (r["time"] < end)]
-    c_d = 0.00794 / 2 - np.sqrt((0.00794 / 2) ** 2 - (b / 2) ** 2)
+    # The ball's sagitta over B less the outer race's (0.589 um; eq. 36 alone: 0.708 um)
+    c_d = 0.00794 / 2 - np.sqrt((0.00794 / 2) ** 2 - (b / 2) ** 2) - (d_o / 2 - np.sqrt((d_o / 2) ** 2 - (b / 2) ** 2))
     assert np.all(inside == pytest.approx(c_d, rel=1e-12))  # flat: Hr1
     assert start == pytest.approx(np.deg2rad(30) / cage, abs=2e-5)
     # Entering and leaving each excite the housing accelerometer: an impulse at each edge.

@@ -23,9 +23,11 @@ def test_empty_object_is_the_papers_healthy_bench():
     assert s.bearing.slip.mode == "off"
 
 
-def test_defect_defaults_are_the_papers_table_2():
+def test_defect_defaults_are_the_papers_table_2_but_round():
     race, ball = load_scenario({"defects": [{"location": "outer"}, {"location": "ball"}]}).defects
-    assert (race.width, race.length, race.depth, race.angle_deg, race.lambda_) == (0.001, 0.0003, 0.0006, 270, 0.2)
+    assert (race.width, race.depth, race.angle_deg, race.lambda_) == (0.001, 0.0006, 270, 0.2)
+    # No axial length given: a round spall (Table 2's 0.3 mm decided the shape unseen).
+    assert race.length is None and race.axial_length == race.width
     assert (ball.ball, ball.width, ball.angle_deg) == (4, 0.003, 0)
 
 
@@ -40,10 +42,12 @@ def test_catalog_designation_fills_geometry_and_explicit_fields_win():
 @pytest.mark.parametrize(
     "data, location, reason",
     [
-        ({"bearing": {"shaft": {"mass": 0, "damping": 1, "stiffness": 1}}}, "bearing.shaft.mass", "greater than 0"),
-        ({"bearing": {"pedestal": {"mass": 1, "damping": 1, "stiffness": -5}}}, "bearing.pedestal.stiffness", "greater than 0"),
+        ({"bearing": {"shaft": {"mass": 0, "damping": 1, "stiffness": 1e6}}}, "bearing.shaft.mass", "greater than or equal to 0.05"),
+        ({"bearing": {"pedestal": {"mass": 1, "damping": 1, "stiffness": -5}}}, "bearing.pedestal.stiffness", "greater than or equal to 10000"),
+        ({"bearing": {"pedestal": {"mass": 1, "damping": 1e5, "stiffness": 1e6}}}, "bearing.pedestal.damping", "damping ratio 50 exceeds 1"),
+        ({"bearing": {"resonator": {"mass": 0.1, "damping": 100, "stiffness": 1e11}}}, "bearing.resonator.stiffness", "natural frequency 159 kHz"),
         ({"bearing": {"resonator": {"mass": 1, "damping": 0, "stiffness": 1}}}, "bearing.resonator.damping", "greater than 0"),
-        ({"bearing": {"ball_stiffness": 0}}, "bearing.ball_stiffness", "greater than 0"),
+        ({"bearing": {"ball_stiffness": 0}}, "bearing.ball_stiffness", "greater than or equal to 1000000000"),
         ({"operation": {"speed_hz": 0}}, "operation.speed_hz", "greater than 0"),
         ({"bearing": {"n_balls": 2}}, "bearing.n_balls", "greater than or equal to 3"),
         ({"bearing": {"ball_diameter": 0.05}}, "bearing.ball_diameter", "smaller than the pitch diameter"),

@@ -169,7 +169,7 @@ def test_bench_submit_waits_and_downloads(server, tmp_path):
 def test_a_failing_simulation_fails_its_job_and_the_worker_lives_on(server):
     diverging = {"operation": {"mode": "prescribed"},
                  "simulation": {"duration": 0.5, "internal_step": 1e-5, "integrator": "rk4"},
-                 "bearing": {"resonator": {"mass": 1, "damping": 9424.8, "stiffness": 8.8826e11}}}
+                 "bearing": {"resonator": {"mass": 1, "damping": 9424.8, "stiffness": 3.9e11}}}
     with client(server) as c:
         job = c.post("/v1/jobs", json={"scenario": diverging}).json()
         failed = wait_for(c, job["id"])

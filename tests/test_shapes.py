@@ -70,14 +70,19 @@ def test_auto_shape_follows_the_table(width, length, expected):
 def test_forced_shape_overrides_auto_and_threshold_is_configurable():
     assert race_shape(RaceDefect(location="outer", shape="hr4"), D_B) == HR4
     # Case C geometry (eta_d = 2) falls to Hr3 when the Hr1 threshold is raised above its eta_bd.
-    assert race_shape(RaceDefect(location="outer", width=0.00015, hr1_threshold=60), D_B) == HR3
+    assert race_shape(RaceDefect(location="outer", width=0.00015, length=0.0003, hr1_threshold=60), D_B) == HR3
+    # Without a length the defect is round (L = B): Hr2 below the threshold.
+    assert race_shape(RaceDefect(location="outer", width=0.00015, hr1_threshold=60), D_B) == HR2
 
 
 def test_defect_geometry_of_eq_12_and_36():
     row = race_defect_row(RaceDefect(location="outer"), D_B, D_P)
     assert row[R_SPAN] == pytest.approx(2 * math.asin(0.001 / (D_P + D_B)))
-    h_d = D_B / 2 - math.sqrt((D_B / 2) ** 2 - 0.0005**2)
-    assert row[R_DEPTH] == pytest.approx(h_d)  # 31.7 um < H = 0.6 mm
+    h_d = D_B / 2 - math.sqrt((D_B / 2) ** 2 - 0.0005**2)  # eq. 36: the ball's sagitta, 31.7 um
+    race = (D_P + D_B) / 2 - math.sqrt(((D_P + D_B) / 2) ** 2 - 0.0005**2)  # the outer race's, 5.3 um
+    assert row[R_DEPTH] == pytest.approx(h_d - race)  # 26.4 um < H = 0.6 mm
+    paper = race_defect_row(RaceDefect(location="outer", depth_rule="paper"), D_B, D_P)
+    assert paper[R_DEPTH] == pytest.approx(h_d)
     inner = race_defect_row(RaceDefect(location="inner"), D_B, D_P)
     assert inner[R_SPAN] == pytest.approx(2 * math.asin(0.001 / (D_P - D_B)))
     hr3 = race_defect_row(RaceDefect(location="outer", shape="hr3", **{"lambda": 0.3}), D_B, D_P)

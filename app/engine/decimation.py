@@ -26,6 +26,65 @@ def antialias_taps(factor: int) -> np.ndarray:
     return firwin(numtaps, cutoff, window=("kaiser", beta), fs=factor)
 
 
+def curvature_taps(factor: int) -> np.ndarray:
+    """FIR taps for decimation by ``factor`` of a second difference of displacement, (x[i+1] -
+    2 x[i] + x[i-1]) / h^2: the acceleration averaged over [t - h, t + h] with triangular weights.
+    The taps are :func:`antialias_taps` convolved with a five-tap equaliser that undoes the
+    triangle's response sinc^2(f h) over the passband (least squares up to the stopband edge).
+
+    The triangle has zeros at every multiple of the internal rate 1/h, which is where the content
+    that the internal grid folds into the output band lies: a point sample passes it whole.
+    """
+    f = np.linspace(0.0, STOPBAND_EDGE / factor, 200)  # cycles per internal sample
+    basis = np.stack([np.ones_like(f), 2 * np.cos(2 * np.pi * f), 2 * np.cos(4 * np.pi * f)], axis=1)
+    c = np.linalg.lstsq(basis, 1 / np.sinc(f) ** 2, rcond=None)[0]
+    equaliser = np.array([c[2], c[1], c[0], c[1], c[2]])
+    return np.convolve(antialias_taps(factor), equaliser)
+
+
+class DifferencedChannels:
+    """Channels formed from second differences of displacement rows, decimated.
+
+    channel = A curv + B slope + C x + d, row by row of the record rows x, with curv = (x[i+1] -
+    2 x[i] + x[i-1]) / h^2 (a triangular average of the second derivative, decimated with
+    :func:`curvature_taps`) and slope = (x[i+1] - x[i-1]) / 2h (decimated, with x, by
+    :func:`antialias_taps`): accelerations (A alone) and contact forces from the shaft's equation
+    of motion (f = -(m a + R v + K x), plus the load in y).  ``push`` takes the record rows
+    chunk by chunk; each difference needs the next sample, so the output runs one sample behind
+    (``last_needed_index`` counts it).  Before the first sample the rows are taken as constant
+    (a record that starts at rest).
+    """
+
+    def __init__(self, A, B, C, d, h: float, factor: int, first: int, n_out: int):
+        self.A, self.B, self.C = (np.asarray(M, dtype=float) for M in (A, B, C))
+        self.d = np.asarray(d, dtype=float)[:, None]
+        self.h = h
+        rows = np.ones(self.A.shape[0], dtype=bool)
+        self.curved = Decimator(curvature_taps(factor), factor, first, n_out, rows)
+        self.plain = Decimator(antialias_taps(factor), factor, first, n_out, rows)
+        self._tail: np.ndarray | None = None
+
+    @property
+    def last_needed_index(self) -> int:
+        return max(self.curved.last_needed_index, self.plain.last_needed_index) + 1
+
+    @property
+    def out(self) -> np.ndarray:
+        return self.curved.out + self.plain.out
+
+    def push(self, block: np.ndarray, start: int) -> None:
+        if self._tail is None:
+            ext, ext_start = np.concatenate([block[:, :1], block], axis=1), start - 1
+        else:
+            ext, ext_start = np.concatenate([self._tail, block], axis=1), start - self._tail.shape[1]
+        self._tail = ext[:, -2:]
+        before, x, after = ext[:, :-2], ext[:, 1:-1], ext[:, 2:]
+        curvature = (after - 2.0 * x + before) / (self.h * self.h)
+        slope = (after - before) / (2.0 * self.h)
+        self.curved.push(self.A @ curvature, ext_start + 1)
+        self.plain.push(self.B @ slope + self.C @ x + self.d, ext_start + 1)
+
+
 # fastmath lets LLVM vectorise the dot product by reassociating the sum; the result differs from
 # the sequential sum by rounding only (~1e-16 relative) and is the same in every run.
 @njit(cache=True, fastmath=True)

@@ -1,7 +1,7 @@
 """Where a step crosses a defect's edge, so that the integrator can stop there (numba, inline).
 
-A race defect of shape Hr1 and every ball spall release their depth at once: the right-hand side
-jumps when a ball reaches an edge, and a step across the jump is only first-order accurate (a
+A race defect of shape Hr1 and every ball spall release their depth at once, and a slipping ball's
+angle jumps where it enters or leaves the load zone: the right-hand side jumps there, and a step across the jump is only first-order accurate (a
 ball spall at 20 us steps: 7 % RMS error, against 0.2 % without defects).  Every edge is a known
 angle: a ball is ``phi`` past a race defect's leading edge (edges at phi = 0 and span), a spall's
 spin angle is ``spin`` (edges at 0, span_outer, pi and pi + span_inner).  Both move linearly with
@@ -15,7 +15,8 @@ from numba import njit
 
 from app.engine.kernel import TWO_PI, wrap
 from app.engine.model import (
-    B_PHASE, B_SPAN_INNER, B_SPAN_OUTER, P_CAGE_RATIO, P_SPIN_RATIO, R_INNER, R_SPAN, R_START,
+    B_PHASE, B_SPAN_INNER, B_SPAN_OUTER, P_CAGE_RATIO, P_SLIP_MODE, P_SPIN_RATIO, R_INNER, R_SPAN, R_START,
+    SLIP_OFF,
 )
 
 NO_EDGE = 2.0  # returned when no edge is crossed (any value > 1)
@@ -35,11 +36,17 @@ def _crossing(angle, advance, edge, first):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def first_edge(theta_s, advance, p, race, balldef, offsets):
+def first_edge(theta_s, advance, p, race, balldef, offsets, base):
     """Fraction of a step over which the shaft turns from ``theta_s`` by ``advance`` rad at which
-    a ball first reaches a defect's edge; NO_EDGE if none does."""
+    a ball first reaches a defect's edge, or (with slip) the edge of the load zone, where its slip
+    offset jumps (``kernel.update_slip``: base angle plus cage angle at 0 or pi); NO_EDGE if none."""
     first = NO_EDGE
     cage = p[P_CAGE_RATIO] * theta_s
+    if int(p[P_SLIP_MODE]) != SLIP_OFF:
+        for j in range(base.size):
+            angle = wrap(cage + base[j])
+            first = _crossing(angle, p[P_CAGE_RATIO] * advance, 0.0, first)
+            first = _crossing(angle, p[P_CAGE_RATIO] * advance, math.pi, first)
     for r in range(race.shape[0]):
         inner = race[r, R_INNER] > 0.0
         start = race[r, R_START] + (theta_s if inner else 0.0)

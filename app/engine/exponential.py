@@ -117,7 +117,8 @@ def rk4_span(t, length, rk4_step, y, work, p, q, speed_t, speed_v, load_t, load_
 # the kernel made its first compilation take minutes instead of seconds.
 @njit(cache=True, error_model="numpy", _nrt=False)
 def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, p, q, speed_t, speed_v, load_t,
-              load_v, race, balldef, offsets, cos_off, sin_off, release, force, aux):
+              load_v, race, balldef, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, release,
+              force, aux):
     """One step of h across defect edges (``app.engine.edges``) by RK4 steps of at most
     ``rk4_step``, in pieces that end at the edges: each jump is located, not stepped over.  ``f``
     holds f(t, y) on entry, and f just past the last edge on return.
@@ -139,7 +140,7 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, 
     done = 0.0
     while done < h:
         rest = h - done
-        fraction = first_edge(y[10], f[10] * rest, p, race, balldef, offsets)
+        fraction = first_edge(y[10], f[10] * rest, p, race, balldef, offsets, base)
         # Up to just before the edge (every stage on the near side), then one step of 2 gap
         # across it, whose error is of the order of gap times the jump.
         piece = rest if fraction > 1.0 else max(0.0, min(rest, fraction * rest) - gap)
@@ -160,6 +161,9 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, 
         fx, fy, load, omega = derivatives(t + done, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1, aux)
         record_sample(jumps, 1, tmp, k1, fx, fy, load, omega, aux, release, force, rig_rows)
+        # A ball that has entered or left the load zone takes its new slip offset here.
+        load_now = load_spring_force(y, q) if p[P_BENCH] > 0.0 else profile_value(t + done, load_t, load_v)
+        update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t + done, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, f, aux)
         record_sample(jumps, 2, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
@@ -176,7 +180,7 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, 
 def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                 base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record,
                                 rig_rows, L, state_ops, forcing_ops, rk4_step, averaged, work, ball_work, jumps, aux):
-    """As :func:`app.engine.kernel.integrate_chunk`, by ETDRK4 steps with the operators
+    """As :func:`app.engine.rk4.integrate_chunk`, by ETDRK4 steps with the operators
     ``L`` (as a [1, n, n] array), ``state_ops`` and ``forcing_ops`` of ``splitting.ExponentialOperators``."""
     n = y.size
     f, n1, n2, n3, n4 = work[0], work[1], work[2], work[3], work[4]
@@ -198,9 +202,10 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
                 record[r, i] += jumps[r, 0]
                 jumps[r, 0] = 0.0
             pending = False
-        if first_edge(y[10], f[10] * h, p, race, balldef, offsets) <= 1.0:
+        if first_edge(y[10], f[10] * h, p, race, balldef, offsets, base) <= 1.0:
             edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, p, q, speed_t, speed_v,
-                      load_t, load_v, race, balldef, offsets, cos_off, sin_off, release, force, aux)
+                      load_t, load_v, race, balldef, base, eps_table, in_zone, passes, eps, offsets, cos_off,
+                      sin_off, release, force, aux)
             pending = True
             status = state_status(y, limit)
             if status != STATUS_OK:

@@ -36,8 +36,8 @@ Tricks, each cheap to verify:
 
 The kernels run ``n_steps`` steps per call and keep all state in arrays owned by the caller, so
 the caller can report progress and stop between chunks.  This module holds the right-hand side
-and the RK4 kernel (``simulation.integrator = "rk4"``); the default exponential kernel is in
-``app.engine.exponential``.
+and its pieces; the kernels are ``app.engine.exponential`` (ETDRK4, the default) and
+``app.engine.rk4`` (``simulation.integrator = "rk4"``).
 """
 
 import math
@@ -47,7 +47,7 @@ from numba import njit
 
 from app.engine.model import (
     B_BALL, B_DEPTH_INNER, B_DEPTH_OUTER, B_PHASE, B_SPAN_INNER, B_SPAN_OUTER,
-    P_CAGE_RATIO, P_CLEARANCE, P_G, P_KB, P_KP, P_KR, P_KS, P_MAX_DISPLACEMENT, P_MP, P_MR, P_MS,
+    P_CAGE_RATIO, P_CLEARANCE, P_G, P_KB, P_KP, P_KR, P_KS, P_MP, P_MR, P_MS,
     P_RP, P_RR, P_RS, P_SLIP_ANGLE, P_SLIP_FRACTION, P_SLIP_MODE, P_SPIN_RATIO,
     R_DEPTH, R_INNER, R_PHI1, R_PHI2, R_SHAPE, R_SPAN, R_START, SLIP_OFF, SLIP_RANDOM,
     FRICTION_SPEED, P_BENCH, Q_AP, Q_BC, Q_BETA, Q_CENV, Q_CM, Q_CSHAFT, Q_JL, Q_JM, Q_KC, Q_KE, Q_KENV, Q_KF,
@@ -354,7 +354,7 @@ def state_status(y, limit):
 @njit(cache=True, error_model="numpy", inline="always")
 def record_sample(record, i, y, dydt, fx, fy, load, omega, aux, release, force, rig_rows):
     """Column i of ``record``: the channels at state ``y`` with right-hand side ``dydt`` (see
-    :func:`integrate_chunk` for the rows).  The accelerations come from ``dydt``: no extra
+    :func:`app.engine.rk4.integrate_chunk` for the rows).  The accelerations come from ``dydt``: no extra
     evaluation, no finite differences."""
     record[0, i] = omega
     record[1, i] = load
@@ -385,38 +385,3 @@ def record_sample(record, i, y, dydt, fx, fy, load, omega, aux, release, force, 
         for j in range(nb):
             record[ball_row + j, i] = release[j]
             record[ball_row + nb + j, i] = force[j]
-
-
-@njit(cache=True, error_model="numpy", nogil=True, _nrt=False)  # heartbeat threads run meanwhile
-def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows,
-                    work, ball_work, aux):
-    """Advance ``y`` in place by ``n_steps`` RK4 steps of ``h`` s from t = step0 h.
-
-    Column i of ``record`` receives the channels at t = (step0 + i) h, before step i: the
-    N_RECORD bearing rows, then ``rig_rows`` (0 or N_RECORD_BENCH) drive and loading rows, then
-    the per-ball rows if the record has room for them.  Rows nobody asked for are not written.
-
-    Returns
-    -------
-    (status, steps): STATUS_OK and n_steps, or the failure status and the number of the step
-    (1-based within the chunk) after which the state was non-finite or ran away.
-    """
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
-    release, force = ball_work[0], ball_work[1]
-    bench = p[P_BENCH] > 0.0
-    limit = p[P_MAX_DISPLACEMENT]
-    for i in range(n_steps):
-        t = (step0 + i) * h
-        load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
-        update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
-        fx, fy, load, omega = derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                                          offsets, cos_off, sin_off, release, force, k1, aux)
-        record_sample(record, i, y, k1, fx, fy, load, omega, aux, release, force, rig_rows)
-
-        rk4_stages(t, h, y, k1, k2, k3, k4, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                   offsets, cos_off, sin_off, release, force, aux)
-        status = state_status(y, limit)
-        if status != STATUS_OK:
-            return status, i + 1
-    return STATUS_OK, n_steps

@@ -59,22 +59,31 @@ def sagitta(chord: float, diameter: float) -> float:
     return (diameter - math.sqrt(diameter * diameter - chord * chord)) / 2
 
 
-def max_release_depth(width: float, ball_diameter: float) -> float:
-    """H_d of eq. 36: how deep a ball can sink into a defect of the given width, m.
+def max_release_depth(width: float, ball_diameter: float, race_diameter: float | None = None,
+                      inner: bool = False) -> float:
+    """How deep a ball can sink into a race defect of the given width, m.
 
-    A defect at least as wide as the ball lets it reach the bottom: no geometric limit (inf).
+    The ball's sagitta over the chord ``width`` (eq. 36) corrected by the race's own curvature:
+    the outer race curves with the ball (its sagitta is subtracted), the inner race away from it
+    (added), as eq. 22 does for a ball defect.  Without ``race_diameter``, eq. 36 as the paper
+    writes it (the ball's sagitta alone).  A defect at least as wide as the ball lets it reach
+    the bottom: no geometric limit (inf).
     """
     if width >= ball_diameter:
         return math.inf
-    return ball_diameter / 2 - math.sqrt((ball_diameter / 2) ** 2 - (width / 2) ** 2)
+    depth = sagitta(width, ball_diameter)
+    if race_diameter is not None:
+        depth += sagitta(width, race_diameter) if inner else -sagitta(width, race_diameter)
+    return depth
 
 
 def race_shape(defect: RaceDefect, ball_diameter: float) -> int:
     """Shape code per the table of bench-model.md section 2 (or the forced shape)."""
     if defect.shape != "auto":
         return _SHAPES[defect.shape]
-    eta_bd = ball_diameter / min(defect.length, defect.width)
-    eta_d = defect.length / defect.width
+    length = defect.axial_length
+    eta_bd = ball_diameter / min(length, defect.width)
+    eta_d = length / defect.width
     if eta_bd > defect.hr1_threshold:
         return HR1
     if eta_bd <= 1:
@@ -83,11 +92,14 @@ def race_shape(defect: RaceDefect, ball_diameter: float) -> int:
 
 
 def race_defect_row(defect: RaceDefect, ball_diameter: float, pitch_diameter: float) -> np.ndarray:
-    """One row of the race-defect table: span from eq. 12, depth c'_d from eq. 36-37."""
+    """One row of the race-defect table: span from eq. 12, released depth c'_d from eq. 36-37
+    (geometric, or the paper's eq. 36 with ``depth_rule`` "paper")."""
     inner = defect.location == "inner"
     race_diameter = pitch_diameter - ball_diameter if inner else pitch_diameter + ball_diameter
     span = 2 * math.asin(defect.width / race_diameter)
-    depth = min(defect.depth, max_release_depth(defect.width, ball_diameter))
+    limit = max_release_depth(defect.width, ball_diameter,
+                              race_diameter if defect.depth_rule == "geometric" else None, inner)
+    depth = min(defect.depth, limit)
     shape = race_shape(defect, ball_diameter)
     ramp = 0.25 if shape == HR4 else defect.lambda_
     row = np.empty(7)
@@ -102,15 +114,21 @@ def race_defect_row(defect: RaceDefect, ball_diameter: float, pitch_diameter: fl
 
 
 def ball_defect_row(defect: BallDefect, ball_diameter: float, pitch_diameter: float) -> np.ndarray:
-    """One row of the ball-defect table (eq. 15-23)."""
+    """One row of the ball-defect table (eq. 15-23).
+
+    Rolling without slip, the spall meets a race while the ball spins through the spall's own
+    span 2 asin(w / D_b) (``window`` "rolling").  The paper compares the spin angle with the
+    spall's width measured on each race, D_b / D_o and D_b / D_i of that (``window`` "paper").
+    """
     outer_race, inner_race = pitch_diameter + ball_diameter, pitch_diameter - ball_diameter
     span = 2 * math.asin(defect.width / ball_diameter)
+    paper = defect.window == "paper"
     ball_sagitta = sagitta(defect.width, ball_diameter)
     row = np.empty(6)
     row[B_BALL] = defect.ball - 1
     row[B_PHASE] = math.radians(defect.angle_deg) % (2 * math.pi)
-    row[B_SPAN_OUTER] = span * ball_diameter / outer_race
-    row[B_SPAN_INNER] = span * ball_diameter / inner_race
+    row[B_SPAN_OUTER] = span * ball_diameter / outer_race if paper else span
+    row[B_SPAN_INNER] = span * ball_diameter / inner_race if paper else span
     row[B_DEPTH_OUTER] = ball_sagitta - sagitta(defect.width, outer_race)
     row[B_DEPTH_INNER] = ball_sagitta + sagitta(defect.width, inner_race)
     return row
@@ -134,7 +152,7 @@ class BearingModel:
     rig : float64[N_RIG_PARAMS], drive and loading (bench mode; zeros otherwise), ``Q_*`` indices
     race_defects : float64[n, 7], see the ``R_*`` columns
     ball_defects : float64[n, 6], see the ``B_*`` columns
-    ball_base_angles : float64[n_b], 2 pi (j - 1) / n_b, rad
+    ball_base_angles : float64[n_b], 2 pi (j - 1) / n_b + phi_0 in [0, 2 pi), rad
     speed_t, speed_v : shaft speed profile nodes, s and rad/s
     load_t, load_v : radial load profile nodes, s and N
     """
@@ -186,6 +204,19 @@ def rig_params(scenario: Scenario) -> np.ndarray:
     return q
 
 
+def cage_angle(scenario: Scenario) -> float:
+    """phi_0 of eq. 4 in rad: the given angle, or one drawn from the seed for 'random'.
+
+    The draw uses the third child of the seed's SeedSequence; slip and noise use the first two,
+    so a random cage angle leaves their draws as they were.
+    """
+    angle = scenario.operation.cage_angle_deg
+    if angle != "random":
+        return math.radians(angle) % (2 * math.pi)
+    child = np.random.SeedSequence(scenario.simulation.seed).spawn(3)[2]
+    return float(np.random.default_rng(child).uniform(0.0, 2 * math.pi))
+
+
 def build_model(scenario: Scenario) -> BearingModel:
     b = scenario.bearing
     p = np.zeros(N_PARAMS)
@@ -196,7 +227,7 @@ def build_model(scenario: Scenario) -> BearingModel:
     p[P_CAGE_RATIO] = cage_ratio(b.ball_diameter, b.pitch_diameter, b.contact_angle_deg)
     p[P_SPIN_RATIO] = spin_ratio(b.ball_diameter, b.pitch_diameter, b.contact_angle_deg)
     p[P_SLIP_MODE] = {"off": SLIP_OFF, "fixed": SLIP_FIXED, "random": SLIP_RANDOM}[b.slip.mode]
-    p[P_SLIP_ANGLE], p[P_SLIP_FRACTION] = b.slip.angle, b.slip.fraction
+    p[P_SLIP_ANGLE], p[P_SLIP_FRACTION] = b.slip.slip_angle(b.n_balls), b.slip.fraction
     p[P_MAX_DISPLACEMENT] = MAX_DISPLACEMENT
     p[P_BENCH] = 1.0 if scenario.operation.mode == "bench" else 0.0
 
@@ -212,7 +243,7 @@ def build_model(scenario: Scenario) -> BearingModel:
         rig=rig_params(scenario) if p[P_BENCH] else np.zeros(N_RIG_PARAMS),
         race_defects=np.array(races).reshape(-1, 7),
         ball_defects=np.array(balls).reshape(-1, 6),
-        ball_base_angles=2 * math.pi * np.arange(b.n_balls) / b.n_balls,
+        ball_base_angles=(2 * math.pi * np.arange(b.n_balls) / b.n_balls + cage_angle(scenario)) % (2 * math.pi),
         speed_t=speed_t,
         speed_v=speed_v,
         load_t=load_t,
@@ -278,8 +309,33 @@ def fastest_decay(model: BearingModel) -> float:
     return max(rates)
 
 
-def narrowest_crossing(model: BearingModel) -> float:
-    """Shortest time in s a ball needs to cross a defect at the highest speed of the profile.
+def rig_rates(model: BearingModel) -> float:
+    """Largest rate in 1/s of the rig's dynamics outside the exponential integrator's L (which
+    holds the bearing and the torsional shaft), 0 in prescribed mode: ETDRK4 steps these states
+    as classical RK4.  The armature and the electro-mechanical mode, the servo valve, the
+    cylinder (hydraulic stiffness and load spring against the piston, its damping and leakage)
+    and the controllers' derivative filters."""
+    p, q = model.params, model.rig
+    if not p[P_BENCH]:
+        return 0.0
+    k_h = 4 * q[Q_BETA] * q[Q_AP] ** 2 / q[Q_VT]
+    rates = [
+        q[Q_R] / q[Q_L],
+        math.sqrt(q[Q_KT] * q[Q_KE] / (q[Q_L] * q[Q_JM])),
+        q[Q_WSV] * (1 + 2 * q[Q_ZSV]),
+        math.sqrt((k_h + q[Q_KENV]) / q[Q_MT]) + (q[Q_BC] + q[Q_CENV]) / q[Q_MT],
+        4 * q[Q_BETA] * q[Q_KC] / q[Q_VT],
+    ]
+    for c in (Q_SPEED_PID, Q_LOAD_PID):
+        if q[c + C_TD] > 0:
+            rates.append(q[c + C_ND] / q[c + C_TD])
+    return max(rates)
+
+
+def shortest_release_feature(model: BearingModel) -> float:
+    """Shortest time in s over which a released deformation rises or falls, at the highest speed
+    of the profile: the ramp of an Hr3 or Hr4 defect (phi_1), half the span of an Hr2 (its sine
+    rises over half), the span of an Hr1 or a ball spall's window (between located jumps).
 
     Relative angular speeds: a ball runs over the outer race at the cage speed, over the inner
     race at shaft minus cage speed, and a spall turns with the ball's spin.  ``inf`` without defects.
@@ -291,13 +347,47 @@ def narrowest_crossing(model: BearingModel) -> float:
     times = [math.inf]
     for row in model.race_defects:
         ratio = 1 - p[P_CAGE_RATIO] if row[R_INNER] > 0 else p[P_CAGE_RATIO]
-        times.append(row[R_SPAN] / (ratio * omega))
+        shape = int(row[R_SHAPE])
+        feature = row[R_SPAN] if shape == HR1 else row[R_SPAN] / 2 if shape == HR2 else row[R_PHI1]
+        times.append(feature / (ratio * omega))
     for row in model.ball_defects:
         times.append(min(row[B_SPAN_OUTER], row[B_SPAN_INNER]) / (p[P_SPIN_RATIO] * omega))
     return min(times)
 
 
 def has_jumps(model: BearingModel) -> bool:
-    """True if a released deformation jumps at a defect's edge: a ball spall, or a race defect
-    of shape Hr1 (rectangular).  The other shapes start and end continuously."""
-    return model.ball_defects.shape[0] > 0 or bool(np.any(model.race_defects[:, R_SHAPE] == HR1))
+    """True if the right-hand side jumps: a released deformation at a defect's edge (a ball
+    spall, or a race defect of shape Hr1; the other shapes start and end continuously), or a
+    slipping ball's angle where it enters or leaves the load zone."""
+    return (model.ball_defects.shape[0] > 0 or bool(np.any(model.race_defects[:, R_SHAPE] == HR1))
+            or model.params[P_SLIP_MODE] != SLIP_OFF)
+
+
+_SHAPE_NAMES = {code: name for name, code in _SHAPES.items()}
+
+
+def defect_summary(scenario: Scenario, model: BearingModel) -> list[dict]:
+    """What the engine made of each defect, in the scenario's order, for a result's metadata:
+    the shape used, the released depth and angular spans it computed, and which of the defect's
+    fields were not given (their defaults decided)."""
+    summary = []
+    races, balls = iter(model.race_defects), iter(model.ball_defects)
+    for defect in scenario.defects:
+        fields = type(defect).model_fields
+        defaulted = sorted(fields[name].alias or name for name in set(fields) - defect.model_fields_set - {"location"})
+        if isinstance(defect, RaceDefect):
+            row = next(races)
+            summary.append({
+                "location": defect.location, "shape": _SHAPE_NAMES[int(row[R_SHAPE])],
+                "axial_length": defect.axial_length, "released_depth": float(row[R_DEPTH]),
+                "span_deg": math.degrees(row[R_SPAN]), "defaulted": defaulted})
+        else:
+            row = next(balls)
+            summary.append({
+                "location": "ball", "ball": defect.ball,
+                "released_depth_outer": float(row[B_DEPTH_OUTER]), "released_depth_inner": float(row[B_DEPTH_INNER]),
+                "window_outer_deg": math.degrees(row[B_SPAN_OUTER]),
+                "window_inner_deg": math.degrees(row[B_SPAN_INNER]),
+                "defaulted": defaulted})
+    return summary
+

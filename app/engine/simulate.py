@@ -11,42 +11,30 @@ from pathlib import Path
 
 import numpy as np
 
-from app.engine.decimation import Decimator, antialias_taps
+from app.engine.decimation import Decimator, DifferencedChannels, antialias_taps
+from app.engine.differenced import (
+    DIFFERENCE_ROWS, DIFFERENCED, ROUNDING, ROUNDING_FLOOR, differenced_coefficients, displacement_scale,
+)
 from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.exponential import integrate_chunk_exponential
 from app.engine.kernel import (
-    N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, integrate_chunk,
-    profile_value, update_slip,
+    N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, profile_value,
+    update_slip,
 )
 from app.engine.measurement import add_noise
 from app.engine.model import (
-    MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, fastest_decay, has_jumps, highest_mode,
-    lead_in_time, narrowest_crossing,
+    MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, defect_summary, lead_in_time, rig_rates,
 )
+from app.engine.rk4 import integrate_chunk
 from app.engine.splitting import exponential_operators, linear_part
+from app.engine.stepping import BearingModes, plan_steps, rk4_stable_step
 from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
-from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, load_scenario, record_window
+from app.scenario.models import Scenario, load_scenario
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
-ENGINE_VERSION = "0.4.0"
+ENGINE_VERSION = "0.5.0"
 
-# Largest internal step, s, and the step per radian of the stiffest mode.  With the defaults the
-# stiffest mode is the resonator against the pedestal (~16 kHz); omega_max h = 0.55 (about 11 RK4
-# steps per period) keeps the RMS of acc_x within 0.4 % of a 4x finer step for every defect type
-# (docs/validation.md, convergence).  A ball must also take several steps to cross a defect, or
-# the impact times are quantised to the step (a narrow defect at high speed).
-MAX_INTERNAL_STEP = 5e-6
-# The exponential integrator solves the stiff linear modes exactly; its step is set by the
-# contact's nonlinearity and the defects (convergence study in docs/validation.md).
-EXPONENTIAL_MAX_STEP = 20e-6
-# A release that jumps (ball spall, rectangular race defect) needs an internal grid finer than
-# the output's: its edges are located and averaged over their sample's cell, but at one step per
-# output sample the jump's alias above the output's Nyquist frequency is not filtered away.
-EXPONENTIAL_JUMP_STEP = 10e-6
-STEP_PER_RADIAN = 0.55
-STEPS_PER_DEFECT_CROSSING = 10
-DECAY_STEP = 1.5  # lambda h for the fastest real mode: inside RK4's stability limit of 2.78
 CHUNK_STEPS = 16384
 
 ProgressCallback = Callable[[float], bool | None]
@@ -64,8 +52,8 @@ class SimulationResult:
     scenario_hash : SHA-256 of the canonical scenario JSON
     scenario : the validated scenario with every default filled in
     wall_time : wall-clock seconds spent in :func:`simulate`
-    internal_steps : RK4 steps taken
-    internal_step : RK4 step, s
+    internal_steps : integrator steps taken
+    internal_step : integrator step, s
     """
 
     channels: dict[str, np.ndarray]
@@ -102,49 +90,6 @@ class SimulationResult:
             scenario=np.array(json.dumps(self.scenario)),
             metadata=np.array(json.dumps(self.info())),
         )
-
-
-@dataclass(frozen=True)
-class StepPlan:
-    """Internal time grid: t_n = n h, output sample k at internal index first + k factor."""
-
-    h: float
-    factor: int
-    first: int
-    n_out: int
-
-
-def largest_step(scenario: Scenario, model: BearingModel) -> float:
-    """The internal step the integrator may take, s, before rounding to the output period."""
-    sim = scenario.simulation
-    if sim.internal_step:
-        return sim.internal_step
-    crossing = narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING
-    if sim.integrator == "exponential":
-        return min(EXPONENTIAL_JUMP_STEP if has_jumps(model) else EXPONENTIAL_MAX_STEP, crossing)
-    return min(rk4_stable_step(model), crossing)
-
-
-def rk4_stable_step(model: BearingModel) -> float:
-    """RK4's step for the stiffest modes, s: accuracy for the oscillatory, stability for the real."""
-    decay = fastest_decay(model)
-    return min(MAX_INTERNAL_STEP, STEP_PER_RADIAN / highest_mode(model),
-               DECAY_STEP / decay if decay > 0 else math.inf)
-
-
-def plan_steps(scenario: Scenario, model: BearingModel) -> StepPlan:
-    sim = scenario.simulation
-    max_step = largest_step(scenario, model)
-    factor = max(1, math.ceil(1.0 / (sim.sample_rate * max_step) - 1e-9))
-    if factor > MAX_STEPS_PER_SAMPLE:
-        raise UnsupportedScenario(
-            f"the internal step {max_step:.3g} s needs {factor} steps per output sample (limit "
-            f"{MAX_STEPS_PER_SAMPLE}): raise simulation.sample_rate to at least "
-            f"{math.ceil(1 / (MAX_STEPS_PER_SAMPLE * max_step))} Hz"
-        )
-    first, end = record_window(sim.record_from, sim.duration, sim.sample_rate)
-    return StepPlan(h=1.0 / (sim.sample_rate * factor), factor=factor, first=first * factor,
-                    n_out=end - first)
 
 
 def _record_rows(outputs: list[str], n_balls: int, rig_rows: int) -> tuple[list[str], np.ndarray]:
@@ -194,17 +139,21 @@ def _rig_start(scenario: Scenario, model: BearingModel, y, omega0, load0, offset
         raise UnsupportedScenario(f"operation.start 'steady': {exc}") from None
 
 
-def _linearisation_state(model: BearingModel, y: np.ndarray, load0: float, bench: bool) -> np.ndarray:
+def _linearisation_state(scenario: Scenario, model: BearingModel, omega0: float, load0: float,
+                         bench: bool) -> np.ndarray:
     """Where L is taken: the bearing's static equilibrium under the largest load of the profile
     (the contact is stiffest there), the drive and loading in their initial state."""
+    offsets = model.ball_base_angles
+    cos_off, sin_off = np.cos(offsets), np.sin(offsets)
+    start = static_equilibrium(model, load0, offsets, cos_off, sin_off)
     load = float(model.load_v[np.argmax(np.abs(model.load_v))])
     if bench:
         load = steady_load(model, load)
-    if abs(load) <= abs(load0):
-        return y.copy()
-    offsets = model.ball_base_angles
-    state = y.copy()
-    state[:N_STATE] = static_equilibrium(model, load, offsets, np.cos(offsets), np.sin(offsets))
+    state = start.copy()
+    if abs(load) > abs(load0):
+        state = static_equilibrium(model, load, offsets, cos_off, sin_off)
+    if bench:
+        state = np.concatenate([state, _rig_start(scenario, model, start, omega0, load0, offsets, cos_off, sin_off)])
     return state
 
 
@@ -233,15 +182,37 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
         scenario = load_scenario(scenario)
     model = build_model(scenario)
     bench = scenario.operation.mode == "bench"
-    plan = plan_steps(scenario, model)
+    steady = not bench or scenario.operation.start == "steady"
+    omega0 = profile_value(0.0, model.speed_t, model.speed_v) if steady else 0.0
+    load0 = profile_value(0.0, model.load_t, model.load_v) if steady else 0.0
+    if bench:
+        load0 = steady_load(model, load0)
+    exponential = scenario.simulation.integrator == "exponential"
+    L = modes = None
+    if exponential:
+        L = linear_part(model, _linearisation_state(scenario, model, omega0, load0, bench))
+        modes = BearingModes.of(L)
+    plan = plan_steps(scenario, model, modes, rig_rates(model))
     bench_names = {c.name for c in BENCH_CHANNELS}
     rig_rows = N_RECORD_BENCH if any(name in bench_names for name in scenario.outputs) else 0
     names, rows = _record_rows(scenario.outputs, model.n_balls, rig_rows)
     taps = antialias_taps(plan.factor)
     filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
-    decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered)
-    total_steps = decimator.last_needed_index + 1
-    steady = not bench or scenario.operation.start == "steady"
+    # Above one step per sample the accelerations and contact forces come from second differences
+    # of the displacements (DifferencedChannels): a point sample of an impact's acceleration
+    # folds what lies above the internal Nyquist frequency into the band (docs/validation.md).
+    # The differences see the state's rounding, eps |x| / h^2: a heavily loaded, soft support at a
+    # sub-microsecond step would drown a quiet bearing in it; there aliasing is negligible anyway.
+    differences = plan.factor > 1 and ROUNDING * displacement_scale(model, bench) / plan.h**2 < ROUNDING_FLOOR
+    curved = [k for k, name in enumerate(names) if differences and name in DIFFERENCED]
+    plain = [k for k in range(len(names)) if k not in curved]
+    decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered[plain])
+    last = decimator.last_needed_index
+    if curved:
+        differenced = DifferencedChannels(*differenced_coefficients([names[k] for k in curved], model),
+                                          plan.h, plan.factor, plan.first, plan.n_out)
+        last = max(last, differenced.last_needed_index)
+    total_steps = last + 1
     # A rolling bearing started from the frozen static equilibrium rings for a few ms (the balls
     # start moving at full speed): when the record starts rolling, that happens before t = 0.
     first_step = -round(lead_in_time(model) / plan.h) if steady else 0
@@ -257,10 +228,6 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     passes = np.zeros(n_b, dtype=np.int64)
     eps = np.zeros(n_b)
     p = model.params
-    omega0 = profile_value(0.0, model.speed_t, model.speed_v) if steady else 0.0
-    load0 = profile_value(0.0, model.load_t, model.load_v) if steady else 0.0
-    if bench:
-        load0 = steady_load(model, load0)
     # The shaft angle at the start of the lead-in, so that it is 0 at t = 0.  Slip offsets first,
     # then the equilibrium they imply.
     theta0 = omega0 * first_step * plan.h
@@ -278,15 +245,15 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
                  in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows)
     # Scratch arrays, owned here: the kernels allocate nothing (they run without reference counting).
     work, ball_work, aux = np.empty((10, y.size)), np.empty((2, n_b)), np.zeros(5)
-    if scenario.simulation.integrator == "exponential":
-        ops = exponential_operators(linear_part(model, _linearisation_state(model, y, load0, bench)), plan.h)
-        averaged = np.zeros(record.shape[0])  # rows whose jumps are averaged over the sample's cell
-        averaged[rows[filtered]] = 1.0
-        arguments += (ops.linear, ops.state, ops.forcing, rk4_stable_step(model), averaged,
-                      work, ball_work, np.zeros((record.shape[0], 3)), aux)
+    averaged = np.zeros(record.shape[0])  # rows whose jumps are averaged over the sample's cell
+    averaged[rows[filtered]] = 1.0
+    edges = (rk4_stable_step(model), averaged, work, ball_work, np.zeros((record.shape[0], 3)), aux)
+    if exponential:
+        ops = exponential_operators(L, plan.h)
+        arguments += (ops.linear, ops.state, ops.forcing, *edges)
         kernel = integrate_chunk_exponential
     else:
-        arguments += (work, ball_work, aux)
+        arguments += edges
         kernel = integrate_chunk
     step = first_step
     while step < total_steps:
@@ -297,7 +264,9 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
             why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else
                    f"a displacement exceeded {MAX_DISPLACEMENT * 1e3:g} mm (runaway)")
             raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
-        decimator.push(record[rows, :n], step)
+        decimator.push(record[rows[plain], :n], step)
+        if curved:
+            differenced.push(record[DIFFERENCE_ROWS, :n], step)
         step += n
         if progress is not None and progress((step - first_step) / (total_steps - first_step)) is False:
             raise SimulationCancelled(f"cancelled at t = {step * plan.h:.6f} s")
@@ -305,8 +274,13 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     sample_rate = scenario.simulation.sample_rate
     channels = {"time": (plan.first + plan.factor * np.arange(plan.n_out)) * plan.h}
     noise = scenario.noise
-    for i, name in enumerate(names):
-        signal = decimator.out[i]
+    outputs = [None] * len(names)
+    for i, k in enumerate(plain):
+        outputs[k] = decimator.out[i]
+    if curved:
+        for i, k in enumerate(curved):
+            outputs[k] = differenced.out[i]
+    for name, signal in zip(names, outputs):
         if noise.snr_db is not None and name in noise.channels:
             signal = add_noise(signal, noise.snr_db, noise_rng)
         channels[name] = signal
@@ -319,5 +293,8 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
         wall_time=wallclock.perf_counter() - started,
         internal_steps=int(total_steps - first_step),
         internal_step=plan.h,
-        metadata={"decimation_factor": plan.factor, "antialias_taps": int(taps.size)},
+        metadata={"decimation_factor": plan.factor, "antialias_taps": int(taps.size), "step_limited_by": plan.reason,
+                  "accelerations": "second differences of displacement" if curved else "samples",
+                  "cage_angle_deg": math.degrees(float(model.ball_base_angles[0])),
+                  "defects": defect_summary(scenario, model)},
     )

@@ -42,23 +42,44 @@ class ReportInput:
     scenario: dict | None = None
     details: dict[str, str] = field(default_factory=dict)
     reference: tuple[Analysis, str] | None = None  # a simulation to compare with, and its label
+    engine_defects: list[dict] | None = None  # a simulation's metadata["defects"]: shapes and depths used
 
 
-def _scenario_rows(scenario: dict) -> list[tuple[str, str]]:
+def _slip_text(slip: dict) -> str:
+    if slip["mode"] == "off":
+        return "off"
+    angle = f"angle {slip['angle']:g} rad" if slip["angle"] is not None else f"spread {100 * slip['spread']:g} %"
+    return f"{slip['mode']}, {angle}"
+
+
+def _defect_text(d: dict, used: dict | None) -> str:
+    """One defect as given, with what the engine made of it (``used``: its entry of the
+    result's ``defects`` metadata) and the fields left to their defaults."""
+    if d["location"] == "ball":
+        text = f"ball {d['ball']}: spall width {1e3 * d['width']:.3f} mm at {d['angle_deg']:g}°, window {d['window']}"
+        if used:
+            text += (f"; releases {1e6 * used['released_depth_outer']:.1f} / {1e6 * used['released_depth_inner']:.1f} µm "
+                     f"at the outer / inner race")
+    else:
+        length = "L = B" if d["length"] is None else f"L {1e3 * d['length']:.3f} mm"
+        text = (f"{d['location']} race at {d['angle_deg']:g}°: B {1e3 * d['width']:.3f} mm, {length}, "
+                f"H {1e3 * d['depth']:.3f} mm, shape {d['shape']}")
+        if used:
+            text += f" → {used['shape']}, releases {1e6 * used['released_depth']:.2f} µm ({d['depth_rule']} depth)"
+    if used and used["defaulted"]:
+        text += f"; defaults: {', '.join(used['defaulted'])}"
+    return text
+
+
+def _scenario_rows(scenario: dict, engine_defects: list[dict] | None = None) -> list[tuple[str, str]]:
     b, op, sim = scenario["bearing"], scenario["operation"], scenario["simulation"]
     rows = [
         ("bearing", f"{b['designation'] or 'paper (default)'}: {b['n_balls']} balls, D_b {1e3 * b['ball_diameter']:.3f} mm, "
                     f"D_p {1e3 * b['pitch_diameter']:.3f} mm, contact angle {b['contact_angle_deg']:g}°"),
-        ("slip", b["slip"]["mode"] if b["slip"]["mode"] == "off" else
-         f"{b['slip']['mode']}, angle {b['slip']['angle']:g} rad"),
+        ("slip", _slip_text(b["slip"])),
     ]
     for i, d in enumerate(scenario["defects"]):
-        if d["location"] == "ball":
-            text = f"ball {d['ball']}: spall width {1e3 * d['width']:.3f} mm at {d['angle_deg']:g}°"
-        else:
-            text = (f"{d['location']} race at {d['angle_deg']:g}°: B {1e3 * d['width']:.3f} mm, "
-                    f"L {1e3 * d['length']:.3f} mm, H {1e3 * d['depth']:.3f} mm, shape {d['shape']}")
-        rows.append((f"defect {i + 1}", text))
+        rows.append((f"defect {i + 1}", _defect_text(d, engine_defects[i] if engine_defects else None)))
     if not scenario["defects"]:
         rows.append(("defects", "none (healthy)"))
     speed = (f"profile {op['speed_profile']}" if op["speed_profile"] else f"{op['speed_hz']:g} Hz")
@@ -92,7 +113,7 @@ def summary_page(report: ReportInput) -> Figure:
     fig.text(0.06, 0.925, f"Diagnosis: {d.label.upper()} (confidence {d.confidence:.2f})", fontsize=12,
              color="tab:red" if d.label != "healthy" else "tab:green", weight="bold")
     fig.text(0.06, 0.91, d.reason, fontsize=8)
-    context = _scenario_rows(report.scenario) if report.scenario else []
+    context = _scenario_rows(report.scenario, report.engine_defects) if report.scenario else []
     context += list(report.details.items())
     _table(fig.add_axes((0.06, 0.67, 0.88, 0.225)), context or [("signal", report.channel)], [0.16, 0.84])
 
@@ -192,5 +213,7 @@ def report_for_simulation(result, channel: str = "acc_sensor", analysis: Analysi
         title=f"Bearing test bench: {name}", time=result.channels["time"], signal=result.channels[channel],
         channel=channel, unit=describe_channel(channel).unit, analysis=analysis,
         omega=result.channels.get("omega"), load=result.channels.get("load"), scenario=result.scenario,
-        details={"engine": f"version {result.engine_version}, scenario {result.scenario_hash[:12]}"},
+        details={"engine": f"version {result.engine_version}, scenario {result.scenario_hash[:12]}, "
+                           f"step {1e6 * result.internal_step:.3g} µs"},
+        engine_defects=result.metadata.get("defects"),
     )

@@ -50,7 +50,10 @@ DEFAULT_BENCH_OUTPUTS: tuple[str, ...] = ("motor_current", "motor_voltage", "mot
 
 PER_BALL_PREFIXES: dict[str, Channel] = {
     "ball_release_": Channel("ball_release_{j}", "m", "deformation released by defects at ball j", False),
-    "ball_force_": Channel("ball_force_{j}", "N", "Hertz contact force of ball j", True),
+    # Sampled, not filtered: a low-pass filter rings around the jumps of a spall and would show
+    # negative contact forces.  At a decimation factor above 1 it aliases what lies above Nyquist.
+    "ball_force_": Channel("ball_force_{j}", "N", "Hertz contact force of ball j (sampled at the output "
+                           "instants, not anti-aliased, so never negative)", False),
 }
 
 DEFAULT_OUTPUTS: tuple[str, ...] = tuple(c.name for c in BEARING_CHANNELS)

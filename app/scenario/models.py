@@ -43,9 +43,28 @@ def _invalid(model: str, errors: list[tuple[tuple, Any, str]]) -> ValidationErro
 class Body(_Model):
     """A lumped mass on a spring-damper to ground (one body of eq. 1)."""
 
-    mass: float = Field(gt=0, description="mass, kg")
-    damping: float = Field(gt=0, description="viscous damping, N s/m")
-    stiffness: float = Field(gt=0, description="stiffness, N/m")
+    mass: float = Field(ge=0.05, le=50, description="mass, kg")
+    damping: float = Field(gt=0, description="viscous damping, N s/m (damping ratio at most 1)")
+    stiffness: float = Field(ge=1e4, le=1e12, description="stiffness, N/m (natural frequency at most 100 kHz)")
+
+    @model_validator(mode="after")
+    def _check_dynamics(self) -> Body:
+        # The validated domain (docs/validation.md, fidelity campaign): no overdamped support, no
+        # body faster than the engine's smallest useful step.
+        errors = []
+        ratio = self.damping / (2 * math.sqrt(self.stiffness * self.mass))
+        if ratio > 1:
+            errors.append((("damping",), self.damping,
+                           f"damping ratio {ratio:.3g} exceeds 1 (damping {self.damping:g} N s/m on "
+                           f"{self.mass:g} kg and {self.stiffness:g} N/m)"))
+        frequency = math.sqrt(self.stiffness / self.mass) / (2 * math.pi)
+        if frequency > 1e5:
+            errors.append((("stiffness",), self.stiffness,
+                           f"natural frequency {frequency / 1e3:.3g} kHz of {self.stiffness:g} N/m on "
+                           f"{self.mass:g} kg exceeds 100 kHz"))
+        if errors:
+            raise _invalid("Body", errors)
+        return self
 
 
 def _shaft() -> Body:
@@ -68,8 +87,24 @@ class Slip(_Model):
         description="off: no slip (the paper's Table 1); fixed: eps = fraction; random: eps drawn "
         "from U[0, 1] once per pass of a ball through the load zone, from the scenario seed",
     )
-    angle: float = Field(0.01, ge=0, le=0.2, description="slip angle phi_slip, rad (0.01-0.02 typical)")
+    angle: float | None = Field(
+        None, ge=0, le=0.2, description="slip angle phi_slip, rad (null = the angle that gives "
+        "mode 'random' the impact-spacing spread of 'spread' on this bearing)")
+    spread: float = Field(
+        0.015, ge=0, le=0.05, description="standard deviation of the spacing between impacts in "
+        "mode 'random', as a fraction of the mean spacing (real bearings: 0.01-0.02); used when "
+        "angle is null")
     fraction: float = Field(0.0, ge=0, le=1, description="eps for mode 'fixed', dimensionless")
+
+    def slip_angle(self, n_balls: int) -> float:
+        """phi_slip in rad: the given angle, or the one whose random slip gives ``spread``.
+
+        Two successive balls are shifted by eps phi / 2 with eps ~ U[0, 1] each, so their spacing
+        varies with standard deviation phi / 2 sqrt(1/6) against a mean of 2 pi / n_b.
+        """
+        if self.angle is not None:
+            return self.angle
+        return min(0.2, self.spread * (2 * math.pi / n_balls) / (0.5 * math.sqrt(1 / 6)))
 
 
 class Bearing(_Model):
@@ -87,7 +122,7 @@ class Bearing(_Model):
         0.0, ge=0, lt=90, description="contact angle alpha, degrees (enters the fault frequencies)"
     )
     clearance: float = Field(0.0, ge=0, le=1e-3, description="radial clearance c, m")
-    ball_stiffness: float = Field(1.89e10, gt=0, description="Hertz contact stiffness K_b, N/m^1.5")
+    ball_stiffness: float = Field(1.89e10, ge=1e9, le=1e11, description="Hertz contact stiffness K_b, N/m^1.5")
     shaft: Body = Field(default_factory=_shaft, description="shaft / inner ring body")
     pedestal: Body = Field(default_factory=_pedestal, description="pedestal / outer ring body")
     resonator: Body = Field(default_factory=_resonator, description="unit resonator (sensor mode)")
@@ -142,17 +177,29 @@ class RaceDefect(_Model):
         "load zone of a downward load); for the inner race, relative to the shaft at t = 0",
     )
     width: float = Field(0.001, gt=0, description="width B along the rolling direction, m")
-    length: float = Field(0.0003, gt=0, description="axial length L, m")
+    length: float | None = Field(
+        None, gt=0, description="axial length L, m (null = equal to the width: a round spall, as an "
+        "EDM pit); with shape auto it decides the profile together with the width")
     depth: float = Field(0.0006, gt=0, description="depth H, m")
     shape: Literal["auto", "hr1", "hr2", "hr3", "hr4"] = Field(
-        "auto", description="released-deformation profile; auto applies the table of bench-model.md section 2"
+        "auto", description="released-deformation profile; auto picks it from the ball diameter, "
+        "width and length (docs/model.md, defect shapes); the shape used is in the result's metadata"
     )
+    depth_rule: Literal["geometric", "paper"] = Field(
+        "geometric", description="how deep the ball can sink into a narrow defect: geometric = the "
+        "ball's sagitta over the width minus the outer race's (plus the inner race's); paper = the "
+        "ball's sagitta alone (eq. 36), to reproduce the paper's figures")
     lambda_: float = Field(
         0.2, alias="lambda", gt=0, le=0.5, description="ramp fraction phi_1 / delta_phi_d of Hr3"
     )
     hr1_threshold: float = Field(
         50.0, gt=1, description="eta_bd above which auto picks Hr1 (rectangular); the library uses 50"
     )
+
+    @property
+    def axial_length(self) -> float:
+        """L in m: the given length, or the width for a round spall."""
+        return self.width if self.length is None else self.length
 
 
 class BallDefect(_Model):
@@ -162,6 +209,10 @@ class BallDefect(_Model):
     ball: int = Field(4, ge=1, description="defective ball, 1-based")
     width: float = Field(0.003, gt=0, description="spall width w, m")
     angle_deg: float = Field(0.0, description="initial spin position of the spall phi_s,ini, degrees")
+    window: Literal["rolling", "paper"] = Field(
+        "rolling", description="how long the spall meets each race: rolling = while the ball spins "
+        "through the spall's own span 2 asin(w / D_b) (rolling without slip); paper = that span "
+        "times D_b / D_o and D_b / D_i (eq. 22 as printed), to reproduce the paper's figures")
 
 
 Defect = Annotated[Union[RaceDefect, BallDefect], Field(discriminator="location")]
@@ -197,7 +248,10 @@ class Operation(_Model):
         "commands at t = 0, so no start-up needs simulating",
     )
     speed_hz: float = Field(10.0, gt=0, le=1000, description="shaft speed command, Hz")
-    load_n: float = Field(-30000.0, ge=-1e6, le=1e6, description="radial load on the shaft, N (negative = downward)")
+    cage_angle_deg: float | Literal["random"] = Field(
+        0.0, description="cage angle phi_0 at t = 0 (eq. 4), degrees: ball 1 sits at this angle "
+        "from +x; 'random' draws it uniformly from the scenario seed")
+    load_n: float = Field(-30000.0, ge=-2e5, le=2e5, description="radial load on the shaft, N (negative = downward)")
     speed_profile: ProfilePoints | None = Field(
         None, description="[[t_s, speed_hz], ...], linear in between, held after the last point; replaces speed_hz"
     )
@@ -220,8 +274,8 @@ class Operation(_Model):
     @classmethod
     def _load_profile(cls, points: ProfilePoints | None) -> ProfilePoints | None:
         points = _check_profile(points, "load_profile")
-        if points is not None and any(abs(v) > 1e6 for _, v in points):
-            raise ValueError("load_profile loads must lie in [-1e6, 1e6] N")
+        if points is not None and any(abs(v) > 2e5 for _, v in points):
+            raise ValueError("load_profile loads must lie in [-2e5, 2e5] N")
         return points
 
 
