@@ -123,7 +123,7 @@ def corrections(rows):
         scenario["outputs"] = ["acc_x", "ball_release_4"]
         r = simulate(scenario)
         release = r["ball_release_4"]
-        outer = release.max() if window == "paper" else np.min(release[release > 0])
+        outer = np.min(release[release > 0])  # the outer race's release is the smaller one
         lengths = [e - s for s, e in pulses(release, r["time"]) if np.isclose(release[int(round(s * 2e5))], outer)]
         theory = 2 * math.asin(w / d_b) * ratio / spin
         rms = float(np.sqrt(np.mean(r["acc_x"] ** 2)))
@@ -149,7 +149,7 @@ def slip_spread(rows):
         pitch = n_balls * 0.00794 / math.pi * 1.6
         scenario = {"operation": {"mode": "prescribed"}, "defects": [{"location": "outer"}],
                     "bearing": {"n_balls": n_balls, "pitch_diameter": pitch, "slip": {"mode": "random", **slip}},
-                    "simulation": {"duration": 2.0, "sample_rate": 50000},
+                    "simulation": {"duration": 8.0, "sample_rate": 50000},  # the std to about 4 %
                     "outputs": [f"ball_release_{j}" for j in range(1, n_balls + 1)]}
         r = simulate(scenario)
         starts = np.sort([a for j in range(1, n_balls + 1) for a, _ in pulses(r[f"ball_release_{j}"], r["time"])])

@@ -59,9 +59,10 @@ class DifferencedChannels:
         self.A, self.B, self.C = (np.asarray(M, dtype=float) for M in (A, B, C))
         self.d = np.asarray(d, dtype=float)[:, None]
         self.h = h
-        rows = np.ones(self.A.shape[0], dtype=bool)
-        self.curved = Decimator(curvature_taps(factor), factor, first, n_out, rows)
-        self.plain = Decimator(antialias_taps(factor), factor, first, n_out, rows)
+        # Only the contact forces have a velocity, displacement or constant part to filter.
+        self.mixed = np.flatnonzero(np.any(self.B, axis=1) | np.any(self.C, axis=1) | (self.d[:, 0] != 0))
+        self.curved = Decimator(curvature_taps(factor), factor, first, n_out, np.ones(self.A.shape[0], dtype=bool))
+        self.plain = Decimator(antialias_taps(factor), factor, first, n_out, np.ones(self.mixed.size, dtype=bool))
         self._tail: np.ndarray | None = None
 
     @property
@@ -70,7 +71,9 @@ class DifferencedChannels:
 
     @property
     def out(self) -> np.ndarray:
-        return self.curved.out + self.plain.out
+        out = self.curved.out.copy()
+        out[self.mixed] += self.plain.out
+        return out
 
     def push(self, block: np.ndarray, start: int) -> None:
         if self._tail is None:
@@ -82,7 +85,9 @@ class DifferencedChannels:
         curvature = (after - 2.0 * x + before) / (self.h * self.h)
         slope = (after - before) / (2.0 * self.h)
         self.curved.push(self.A @ curvature, ext_start + 1)
-        self.plain.push(self.B @ slope + self.C @ x + self.d, ext_start + 1)
+        if self.mixed.size:
+            m = self.mixed
+            self.plain.push(self.B[m] @ slope + self.C[m] @ x + self.d[m], ext_start + 1)
 
 
 # fastmath lets LLVM vectorise the dot product by reassociating the sum; the result differs from

@@ -332,10 +332,8 @@ def rig_rates(model: BearingModel) -> float:
     return max(rates)
 
 
-def shortest_release_feature(model: BearingModel) -> float:
-    """Shortest time in s over which a released deformation rises or falls, at the highest speed
-    of the profile: the ramp of an Hr3 or Hr4 defect (phi_1), half the span of an Hr2 (its sine
-    rises over half), the span of an Hr1 or a ball spall's window (between located jumps).
+def narrowest_crossing(model: BearingModel) -> float:
+    """Shortest time in s a ball needs to cross a defect at the highest speed of the profile.
 
     Relative angular speeds: a ball runs over the outer race at the cage speed, over the inner
     race at shaft minus cage speed, and a spall turns with the ball's spin.  ``inf`` without defects.
@@ -347,9 +345,7 @@ def shortest_release_feature(model: BearingModel) -> float:
     times = [math.inf]
     for row in model.race_defects:
         ratio = 1 - p[P_CAGE_RATIO] if row[R_INNER] > 0 else p[P_CAGE_RATIO]
-        shape = int(row[R_SHAPE])
-        feature = row[R_SPAN] if shape == HR1 else row[R_SPAN] / 2 if shape == HR2 else row[R_PHI1]
-        times.append(feature / (ratio * omega))
+        times.append(row[R_SPAN] / (ratio * omega))
     for row in model.ball_defects:
         times.append(min(row[B_SPAN_OUTER], row[B_SPAN_INNER]) / (p[P_SPIN_RATIO] * omega))
     return min(times)

@@ -12,8 +12,7 @@ under one budget for every mode of the scenario's own L, taken at its largest lo
 (:func:`modal_step`): with the paper's bodies the resonator mode (16 kHz, p = 0.15) allows the
 20 us cap; a 0.3 kg shaft on a 0.5 kg pedestal puts a mode at 26 kHz with p = 1 and gets 4 us.
 The budget is calibrated by the fidelity campaign (benchmarks/fidelity_campaign.py,
-docs/validation.md).  The other limits: ten steps over the quickest rise or fall of a released
-deformation; the rig's states that are not in L (RK4 inside ETDRK4) are stepped within
+docs/validation.md).  The other limits: ten steps for a ball to cross the narrowest defect; the rig's states that are not in L (RK4 inside ETDRK4) are stepped within
 |lambda| h <= 0.5; a right-hand side that jumps (a ball spall, an Hr1 defect, slip) takes at most
 10 us and two steps per output sample, and so does a scenario with a mode above the
 anti-aliasing filter's passband, so that the filter has something to remove (at one step per
@@ -29,7 +28,7 @@ import numpy as np
 
 from app.engine.decimation import PASSBAND_EDGE
 from app.engine.errors import UnsupportedScenario
-from app.engine.model import BearingModel, fastest_decay, has_jumps, highest_mode, shortest_release_feature
+from app.engine.model import BearingModel, fastest_decay, has_jumps, highest_mode, narrowest_crossing
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, record_window
 
 # RK4 (``integrator: rk4``): largest step, s, and the step per radian of the stiffest mode.  With
@@ -48,7 +47,7 @@ MODE_BUDGET = 0.4
 RIG_STEP_PER_RATE = 0.5
 # A mode counts as moving the contact when p is at least this (for the sampling rule).
 CONTACT_PARTICIPATION = 0.1
-STEPS_PER_FEATURE = 10
+STEPS_PER_DEFECT_CROSSING = 10
 
 
 @dataclass(frozen=True)
@@ -116,8 +115,8 @@ def largest_step(scenario: Scenario, model: BearingModel, modes: BearingModes | 
     sim = scenario.simulation
     if sim.internal_step:
         return sim.internal_step, "simulation.internal_step"
-    limits = [(shortest_release_feature(model) / STEPS_PER_FEATURE,
-               f"{STEPS_PER_FEATURE} steps over the steepest rise or fall of a defect's release")]
+    limits = [(narrowest_crossing(model) / STEPS_PER_DEFECT_CROSSING,
+               f"{STEPS_PER_DEFECT_CROSSING} steps across the narrowest defect")]
     if sim.integrator == "rk4":
         limits.append((rk4_stable_step(model), "RK4 on the stiffest mode"))
         return min(limits)

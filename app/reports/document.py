@@ -94,13 +94,27 @@ def _scenario_rows(scenario: dict, engine_defects: list[dict] | None = None) -> 
     return rows
 
 
+# Characters of 8.5 pt text that fit in a table column as wide as the axes.
+CHARACTERS_PER_WIDTH = 100
+
+
 def _table(ax, rows, col_widths, font=8.5, header=None):
+    """A table whose long cells wrap within their column, each row as tall as its longest cell."""
     ax.axis("off")
-    table = ax.table(cellText=[list(r) for r in rows], colLabels=header, loc="upper left",
+    chars = [max(8, int(w * CHARACTERS_PER_WIDTH * 8.5 / font)) for w in col_widths]
+    cells = [["\n".join(textwrap.wrap(str(text), width) or [""]) for text, width in zip(row, chars)] for row in rows]
+    table = ax.table(cellText=cells, colLabels=header, loc="upper left",
                      cellLoc="left", colLoc="left", colWidths=col_widths)
     table.auto_set_font_size(False)
     table.set_fontsize(font)
     table.scale(1, 1.25)
+    offset = 1 if header else 0
+    for r, row in enumerate(cells):
+        lines = max(text.count("\n") + 1 for text in row)
+        if lines > 1:
+            for c in range(len(row)):
+                cell = table[(r + offset, c)]
+                cell.set_height(cell.get_height() * lines)
     return table
 
 
