@@ -84,6 +84,9 @@ def test_a_defect_given_only_its_width_is_round_and_the_result_says_what_was_def
     (defect,) = r.metadata["defects"]
     assert defect["shape"] == "hr2" and defect["axial_length"] == 0.0001778
     assert "length" in defect["defaulted"] and "width" not in defect["defaulted"]
+    # The service stores the scenario with every default filled in: the same answer from there.
+    stored = simulate(load_scenario(scenario).canonical_json())
+    assert stored.metadata["defects"] == r.metadata["defects"]
     elongated = simulate({**scenario, "defects": [{"location": "outer", "width": 0.0001778, "length": 0.0003}]})
     assert elongated.metadata["defects"][0]["shape"] == "hr3" and elongated.metadata["defects"][0]["defaulted"] == [
         "angle_deg", "depth", "depth_rule", "hr1_threshold", "lambda", "shape"]

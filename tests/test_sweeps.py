@@ -145,3 +145,15 @@ def test_bench_sweep_runs_locally_on_two_processes_into_a_labelled_dataset(tmp_p
     refused = subprocess.run([sys.executable, "-m", "app.cli", "sweep", str(bad), "-o", str(tmp_path / "x.h5")],
                              capture_output=True, text=True, timeout=120)
     assert refused.returncode == 2 and "members[0]" in refused.stderr and not (tmp_path / "x.h5").exists()
+
+
+def test_a_round_spall_is_labelled_with_its_width_as_length_and_the_labels_are_numbers(tmp_path):
+    from app.scenario import load_scenario
+
+    scenario = load_scenario({"defects": [{"location": "outer", "width": 0.0005}]}).model_dump(mode="json")
+    row = labels(scenario, "job0", 0, 0, {})
+    assert scenario["defects"][0]["length"] is None and row["length"] == 0.0005
+    data = {"time": np.arange(10) / 1e3, "acc_x": np.zeros(10, dtype=np.float32)}
+    write_dataset(tmp_path / "d.h5", "h5", iter([(row, data)]), 1, ["acc_x"], {})
+    with h5py.File(tmp_path / "d.h5") as f:
+        assert f["labels/length"][0] == 0.0005

@@ -365,12 +365,15 @@ _SHAPE_NAMES = {code: name for name, code in _SHAPES.items()}
 def defect_summary(scenario: Scenario, model: BearingModel) -> list[dict]:
     """What the engine made of each defect, in the scenario's order, for a result's metadata:
     the shape used, the released depth and angular spans it computed, and which of the defect's
-    fields were not given (their defaults decided)."""
+    fields are at their default values (the defaults decided them)."""
     summary = []
     races, balls = iter(model.race_defects), iter(model.ball_defects)
     for defect in scenario.defects:
+        # At their default value rather than "not given": the service stores a scenario with every
+        # default filled in, so what the user left out is only seen as a value equal to the default.
         fields = type(defect).model_fields
-        defaulted = sorted(fields[name].alias or name for name in set(fields) - defect.model_fields_set - {"location"})
+        defaulted = sorted(field.alias or name for name, field in fields.items()
+                           if name != "location" and getattr(defect, name) == field.get_default(call_default_factory=True))
         if isinstance(defect, RaceDefect):
             row = next(races)
             summary.append({

@@ -182,8 +182,9 @@ class RaceDefect(_Model):
         "EDM pit); with shape auto it decides the profile together with the width")
     depth: float = Field(0.0006, gt=0, description="depth H, m")
     shape: Literal["auto", "hr1", "hr2", "hr3", "hr4"] = Field(
-        "auto", description="released-deformation profile; auto picks it from the ball diameter, "
-        "width and length (docs/model.md, defect shapes); the shape used is in the result's metadata"
+        "auto", description="released-deformation profile; auto picks it from eta_bd = D_b / min(L, B) "
+        "and eta_d = L / B: hr1 (rectangle) if eta_bd > hr1_threshold, hr4 if eta_bd <= 1, else hr2 "
+        "(half sine) if eta_d <= 1 and hr3 otherwise; the shape used is in the result's metadata"
     )
     depth_rule: Literal["geometric", "paper"] = Field(
         "geometric", description="how deep the ball can sink into a narrow defect: geometric = the "

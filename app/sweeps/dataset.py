@@ -44,7 +44,9 @@ def labels(scenario: dict, job_id: str, member: int, repetition: int, values: di
     row = {
         "job_id": job_id, "member": member, "repetition": repetition,
         "location": first.get("location", "none"), "width": first.get("width", math.nan),
-        "depth": first.get("depth", math.nan), "length": first.get("length", math.nan),
+        "depth": first.get("depth", math.nan),
+        # A race defect without a length is round: its length is its width.
+        "length": (first.get("length") or first.get("width", math.nan)) if first.get("location") != "ball" else math.nan,
         "shape": first.get("shape", "ball" if first.get("location") == "ball" else "none"),
         "angle_deg": first.get("angle_deg", math.nan), "ball": first.get("ball", -1), "n_defects": len(defects),
         "speed_hz": scenario["operation"]["speed_hz"], "load_n": scenario["operation"]["load_n"],
