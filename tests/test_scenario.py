@@ -49,6 +49,7 @@ def test_catalog_designation_fills_geometry_and_explicit_fields_win():
         ({"bearing": {"resonator": {"mass": 1, "damping": 0, "stiffness": 1}}}, "bearing.resonator.damping", "greater than 0"),
         ({"bearing": {"ball_stiffness": 0}}, "bearing.ball_stiffness", "greater than or equal to 1000000000"),
         ({"operation": {"speed_hz": 0}}, "operation.speed_hz", "greater than 0"),
+        ({"operation": {"cage_angle_deg": "randm"}}, "operation.cage_angle_deg", "an angle in degrees or 'random'"),
         ({"bearing": {"n_balls": 2}}, "bearing.n_balls", "greater than or equal to 3"),
         ({"bearing": {"ball_diameter": 0.05}}, "bearing.ball_diameter", "smaller than the pitch diameter"),
         ({"bearing": {"n_balls": 20}}, "bearing.n_balls", "do not fit"),

@@ -260,6 +260,14 @@ class Operation(_Model):
         None, description="[[t_s, load_n], ...], linear in between, held after the last point; replaces load_n"
     )
 
+    @field_validator("cage_angle_deg", mode="wrap")
+    @classmethod
+    def _cage_angle(cls, value: Any, handler) -> float | str:
+        try:
+            return handler(value)
+        except ValidationError:
+            raise ValueError(f"cage_angle_deg must be an angle in degrees or 'random', not {value!r}") from None
+
     @field_validator("speed_profile")
     @classmethod
     def _speed_profile(cls, points: ProfilePoints | None) -> ProfilePoints | None:
