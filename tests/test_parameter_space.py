@@ -114,14 +114,20 @@ def test_random_slip_by_default_spreads_the_impact_spacing_by_1_5_percent():
 
 
 def test_slip_jumps_are_located_so_a_slipping_bearing_converges():
-    # A slipping ball's angle jumps where it enters the load zone; stepped over, the jump made
-    # a 0.1 kg, 17-ball rig with fixed slip 5.7 % off its converged reference.
-    scenario = prescribed([{"location": "inner", "width": 0.002, "length": 0.0001, "shape": "hr1"}],
-                          bearing={"n_balls": 17, "ball_diameter": 0.004, "pitch_diameter": 0.0535,
-                                   "slip": {"mode": "fixed", "angle": 0.04, "fraction": 0.3}},
-                          operation={"mode": "prescribed", "speed_hz": 5, "load_n": -5000},
-                          outputs=VIBRATION, simulation={"duration": 0.05})
-    assert worst_error(simulate(scenario), rk4(scenario, 0.25e-6)) < 0.01
+    # A slipping ball's angle jumps where it enters the load zone; stepped over (engine 0.4),
+    # the jump made this light 17-ball rig with fixed slip and a deep Hr1 defect 4.3 % off its
+    # converged reference.
+    scenario = {"operation": {"mode": "prescribed", "speed_hz": 1.2, "load_n": -4800},
+                "defects": [{"location": "inner", "angle_deg": 353, "width": 0.0042, "length": 0.0001,
+                             "depth": 0.00015, "shape": "hr1"}],
+                "bearing": {"n_balls": 17, "ball_diameter": 0.00407, "pitch_diameter": 0.0535, "contact_angle_deg": 12.5,
+                            "ball_stiffness": 7.0e9,
+                            "shaft": {"mass": 2.23, "stiffness": 8.4e6, "damping": 669},
+                            "pedestal": {"mass": 0.49, "stiffness": 5.7e7, "damping": 755},
+                            "resonator": {"mass": 0.126, "stiffness": 5.7e9, "damping": 1396},
+                            "slip": {"mode": "fixed", "angle": 0.0375, "fraction": 0.28}},
+                "outputs": VIBRATION, "simulation": {"duration": 0.1, "sample_rate": 64000}}
+    assert worst_error(simulate(scenario), rk4(scenario, 0.125e-6)) < 0.01
 
 
 def test_a_ball_spall_at_100_khz_is_anti_aliased_and_contact_forces_stay_physical():
