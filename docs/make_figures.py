@@ -385,7 +385,7 @@ def main():
     rows = []
     for name, value, theory in [("BPFO", PAPER.bpfo, "35.913"), ("BPFI", PAPER.bpfi, "54.087"),
                                 ("BSF", PAPER.bsf, "23.751"), ("FTF", PAPER.ftf, "3.990"), ("EDF", PAPER.edf, "47.502")]:
-        rows.append((f"{name} at 10 Hz, eq. 38-42 vs bench-model.md", f"{theory} Hz", "", f"{value:.4f} Hz",
+        rows.append((f"{name} at 10 Hz, eq. 38-42 vs docs/model.md", f"{theory} Hz", "", f"{value:.4f} Hz",
                      f"{100 * (value / float(theory) - 1):+.4f} %"))
     static_deflection(rows)
     case_a(rows)

@@ -1,4 +1,4 @@
-"""The paper's validation cases A, B and C (bench-model.md section 6), in prescribed mode."""
+"""The paper's validation cases A, B and C (docs/model.md, section 7), in prescribed mode."""
 
 import numpy as np
 import pytest

@@ -92,7 +92,7 @@ class Diagnosis:
 
 
 def fault_families(freqs: FaultFrequencies, harmonics: int = 5) -> list[FamilySpec]:
-    """The families of bench-model.md section 8 for one set of characteristic frequencies."""
+    """The families of docs/model.md, section 9, for one set of characteristic frequencies."""
     return [
         FamilySpec("BPFO", freqs.bpfo, harmonics),
         FamilySpec("BPFI", freqs.bpfi, harmonics, sideband=freqs.shaft, sideband_label="±f_s"),

@@ -19,7 +19,7 @@ UtcDateTime = Annotated[datetime, AfterValidator(lambda d: d if d.tzinfo else d.
 class JobRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    scenario: dict = Field(default_factory=dict, description="the scenario (interfaces.md section 1)")
+    scenario: dict = Field(default_factory=dict, description="the scenario (README, Scenario; docs/model.md)")
     priority: StrictInt = Field(0, ge=-100, le=100, description="higher runs first")
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(
         default_factory=list, max_length=20, description="free labels to filter by (at most 20, 100 characters each)")

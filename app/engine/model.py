@@ -78,7 +78,7 @@ def max_release_depth(width: float, ball_diameter: float, race_diameter: float |
 
 
 def race_shape(defect: RaceDefect, ball_diameter: float) -> int:
-    """Shape code per the table of bench-model.md section 2 (or the forced shape)."""
+    """Shape code per the table of docs/model.md, section 2 (or the forced shape)."""
     if defect.shape != "auto":
         return _SHAPES[defect.shape]
     length = defect.axial_length

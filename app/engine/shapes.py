@@ -3,7 +3,7 @@
 ``phi`` is the angle of the ball past the defect's leading edge, ``span`` the defect's angular span
 delta_phi_d, ``depth`` the maximum released deformation c'_d.  Outside ``0 <= phi < span`` the
 release is zero.  Hr3 and Hr4 share one form (Hr4 = Hr3 with phi_1 = span/4); its falling ramp is
-the cosine form of bench-model.md section 2, continuous for every lambda.
+the cosine form of docs/model.md, section 2, continuous for every lambda.
 """
 
 import math

@@ -1,4 +1,4 @@
-"""Catalog of reference bearings (bench-model.md section 7).
+"""Catalog of reference bearings (docs/model.md, section 8).
 
 Only the geometry comes from the catalog: the masses, stiffnesses and dampings of the 5-DoF model
 are those of the paper's bench unless the scenario gives them, because no public source gives them

@@ -1,4 +1,4 @@
-"""Output channel names (interfaces.md section 2): the contract every format uses."""
+"""Output channel names (README, Channels): the contract every format uses."""
 
 from dataclasses import dataclass
 

@@ -1,4 +1,4 @@
-"""Pydantic v2 model of a bench scenario (interfaces.md section 1).
+"""Pydantic v2 model of a bench scenario (README, Scenario; the physics in docs/model.md).
 
 Every field has the paper's bench as its default, so ``Scenario()`` (JSON ``{}``) is a valid
 healthy-bearing scenario.  Units are SI; angles are degrees where the name ends in ``_deg``.

@@ -1,4 +1,4 @@
-"""Drive and loading systems of the bench (bench-model.md sections 3-4), for operation.mode "bench".
+"""Drive and loading systems of the bench (docs/model.md, sections 3-4), for operation.mode "bench".
 
 Defaults are the paper's Modelica library (preset ``paper``); a preset fills every field a
 scenario leaves out, fields given explicitly win.  Values the library leaves implicit are chosen
