@@ -9,7 +9,6 @@ make which channel; ``app.engine.decimation.DifferencedChannels`` forms and filt
 
 import numpy as np
 
-from app.engine.equilibrium import static_equilibrium, steady_load
 from app.engine.model import P_G, P_KS, P_MS, P_RS, BearingModel
 
 # Record rows the differenced channels are formed from: load, then xs, ys, xp, yp, yb.
@@ -19,15 +18,6 @@ DIFFERENCED = ("acc_x", "acc_y", "acc_pedestal_x", "acc_pedestal_y", "acc_sensor
 # The differences see the state's rounding, eps |x| / h^2 in m/s^2: at most this much.
 ROUNDING = np.finfo(float).eps
 ROUNDING_FLOOR = 1e-6  # m/s^2, 0.1 ug
-
-
-def displacement_scale(model: BearingModel, bench: bool) -> float:
-    """Largest static displacement of eq. 1 under the largest load of the run, m."""
-    load = float(model.load_v[np.argmax(np.abs(model.load_v))])
-    if bench:
-        load = steady_load(model, load)
-    offsets = model.ball_base_angles
-    return float(np.max(np.abs(static_equilibrium(model, load, offsets, np.cos(offsets), np.sin(offsets))[:5])))
 
 
 def differenced_coefficients(names: list[str], model: BearingModel):

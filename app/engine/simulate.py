@@ -13,7 +13,7 @@ import numpy as np
 
 from app.engine.decimation import Decimator, DifferencedChannels, antialias_taps
 from app.engine.differenced import (
-    DIFFERENCE_ROWS, DIFFERENCED, ROUNDING, ROUNDING_FLOOR, differenced_coefficients, displacement_scale,
+    DIFFERENCE_ROWS, DIFFERENCED, ROUNDING, ROUNDING_FLOOR, differenced_coefficients,
 )
 from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
@@ -188,9 +188,12 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     if bench:
         load0 = steady_load(model, load0)
     exponential = scenario.simulation.integrator == "exponential"
+    # The static state under the largest load: where L is taken, and the displacement scale of
+    # the rounding below.  Its steady-start checks run for RK4 too, before any step.
+    y_largest = _linearisation_state(scenario, model, omega0, load0, bench)
     L = modes = None
     if exponential:
-        L = linear_part(model, _linearisation_state(scenario, model, omega0, load0, bench))
+        L = linear_part(model, y_largest)
         modes = BearingModes.of(L)
     plan = plan_steps(scenario, model, modes, rig_rates(model))
     bench_names = {c.name for c in BENCH_CHANNELS}
@@ -203,7 +206,8 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     # folds what lies above the internal Nyquist frequency into the band (docs/validation.md).
     # The differences see the state's rounding, eps |x| / h^2: a heavily loaded, soft support at a
     # sub-microsecond step would drown a quiet bearing in it; there aliasing is negligible anyway.
-    differences = plan.factor > 1 and ROUNDING * displacement_scale(model, bench) / plan.h**2 < ROUNDING_FLOOR
+    rounding = ROUNDING * np.max(np.abs(y_largest[:5])) / plan.h**2
+    differences = plan.factor > 1 and rounding < ROUNDING_FLOOR
     curved = [k for k, name in enumerate(names) if differences and name in DIFFERENCED]
     plain = [k for k in range(len(names)) if k not in curved]
     decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered[plain])
@@ -278,8 +282,8 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     for i, k in enumerate(plain):
         outputs[k] = decimator.out[i]
     if curved:
-        for i, k in enumerate(curved):
-            outputs[k] = differenced.out[i]
+        for k, signal in zip(curved, differenced.out):
+            outputs[k] = signal
     for name, signal in zip(names, outputs):
         if noise.snr_db is not None and name in noise.channels:
             signal = add_noise(signal, noise.snr_db, noise_rng)
