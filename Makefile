@@ -22,7 +22,7 @@ install: $(STAMP)
 # or so to load afterwards), so that the service's and the tests' processes start warm instead of
 # each compiling at once.
 kernels: install
-	$(PY) -c 'from app.jobs.execute import warm_up; warm_up()'
+	$(PY) -c 'from app.jobs.handlers.simulation import warm_up; warm_up()'
 
 # The whole service for one local user: API on http://127.0.0.1:8000 without API keys (loopback
 # only), worker processes, SQLite under var/ (migrated on start).  Ctrl-C stops it.

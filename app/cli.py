@@ -17,6 +17,7 @@ import numpy as np
 
 from pydantic import ValidationError
 
+from app.analysis.constants import DEFAULT_NOISE_FLOOR
 from app.scenario.errors import one_line
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
@@ -29,14 +30,17 @@ class CliError(Exception):
 
 
 def _read_scenario(path: str):
+    """The scenario of a file (or stdin), validated and within the limits of the settings."""
+    from app.core.config import get_settings
     from app.scenario import load_scenario
+    from app.scenario.limits import ScenarioLimits, check_limits
 
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text()
     except OSError as exc:
         raise CliError(f"cannot read scenario {path}: {exc.strerror}") from None
     try:
-        return load_scenario(json.loads(text))
+        return check_limits(load_scenario(json.loads(text)), ScenarioLimits.of(get_settings()))
     except json.JSONDecodeError as exc:
         raise CliError(f"{path} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except ValidationError as exc:
@@ -266,6 +270,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
 
     from app.core.config import get_settings
     from app.engine import SimulationError
+    from app.scenario.limits import ScenarioLimits
     from app.sweeps.dataset import DatasetError
     from app.sweeps.local import run_sweep
     from app.sweeps.models import SweepInvalid, SweepRequest
@@ -291,6 +296,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         def write(tmp):
             n[0] = run_sweep(request, tmp, out.suffix[1:], processes=args.processes, channels=channels,
                              max_members=get_settings().max_sweep_members,
+                             limits=ScenarioLimits.of(get_settings()),
                              progress=lambda f: bar.update(round(100 * f) - bar.n))
 
         _write_atomically(out, write)
@@ -350,6 +356,8 @@ def cmd_submit(args: argparse.Namespace) -> None:
     import httpx
     from tqdm import tqdm
 
+    from app.store.status import UNFINISHED, JobStatus
+
     scenario = _read_scenario(args.scenario)
     key = args.key or os.environ.get("BENCH_API_KEY")
     headers = {"Authorization": f"Bearer {key}"} if key else {}
@@ -372,12 +380,12 @@ def cmd_submit(args: argparse.Namespace) -> None:
             while True:  # a cached result is finished already at submission
                 bar.update(round(100 * job["progress"]) - bar.n)
                 bar.set_postfix_str(job["status"] + (" (cached)" if job.get("cached_from") else ""))
-                if job["status"] not in ("queued", "running"):
+                if job["status"] not in UNFINISHED:
                     break
                 time.sleep(0.5)
                 job = client.get(f"/v1/jobs/{job['id']}").json()
             bar.close()
-            if job["status"] != "succeeded":
+            if job["status"] != JobStatus.SUCCEEDED:
                 raise CliError(f"job {job['id']} {job['status']}: {job.get('error') or ''}".strip(), EXIT_FAILED)
             downloads = [(args.output, f"/v1/jobs/{job['id']}/signals?format=npz"),
                          (args.report, f"/v1/jobs/{job['id']}/report.pdf")]
@@ -414,8 +422,8 @@ def build_parser() -> argparse.ArgumentParser:
     band.add_argument("--band", type=float, nargs=2, metavar=("LOW", "HIGH"), help="demodulation band, Hz")
     band.add_argument("--full-band", action="store_true", help="demodulate the whole band (no kurtogram)")
     p.add_argument("--prewhiten", action="store_true", help="cepstral pre-whitening first")
-    p.add_argument("--noise-floor", type=float, default=0.01,
-                   help="sensor noise RMS in the signal's unit (default 0.01, about 1 mg in m/s^2)")
+    p.add_argument("--noise-floor", type=float, default=DEFAULT_NOISE_FLOOR,
+                   help=f"sensor noise RMS in the signal's unit (default {DEFAULT_NOISE_FLOOR:g}, about 1 mg in m/s^2)")
     p.add_argument("--unit", default="m/s^2", help="unit of the signal, for the report (default m/s^2)")
     p.add_argument("--report", help="write the report as this PDF")
     p.add_argument("--figures", help="write the report's figures as PNG files into this folder")

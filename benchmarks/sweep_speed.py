@@ -40,7 +40,7 @@ def main():
     parser.add_argument("--duration", type=float, default=1.0)
     args = parser.parse_args()
     body = sweep_body(args.members, args.duration)
-    from app.jobs.execute import run_scenario
+    from app.jobs.handlers.simulation import run_scenario
     from app.sweeps.models import SweepRequest, expand
 
     members = expand(SweepRequest.model_validate(body), 10_000)

@@ -45,12 +45,6 @@ def throwaway_database(kind: str, folder: Path, admin_url: str = POSTGRES_ADMIN)
             admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-@pytest.fixture(params=DATABASES)
-def database_url(request, tmp_path):
-    with throwaway_database(request.param, tmp_path) as url:
-        yield url
-
-
 def _postgres_bin() -> Path | None:
     found = shutil.which("initdb")
     if found:

@@ -106,3 +106,35 @@ def test_a_measurement_is_reported_beside_a_simulation_in_shaft_orders(base, mea
         (tmp_path / "r.pdf").write_bytes(c.get(f"/v1/jobs/{job['id']}/report.pdf").content)
     text = subprocess.run(["pdftotext", str(tmp_path / "r.pdf"), "-"], capture_output=True, text=True).stdout
     assert "inner race at 12 Hz" in text and "order of shaft speed" in text
+
+
+def long_measurement_wav() -> bytes:
+    """Four million samples of noise with a periodic impact: minutes of analysis and report."""
+    rng = np.random.default_rng(2)
+    x = rng.normal(0, 1, 4_000_000).astype(np.float32)
+    x[::3000] += 20
+    buffer = io.BytesIO()
+    wavfile.write(buffer, 50000, x / np.abs(x).max())
+    return buffer.getvalue()
+
+
+def test_a_running_analysis_stops_on_cancel_and_on_its_time_limit(tmp_path):
+    params = {"format": "wav", "bearing": "6205", "speed_hz": 29.95}
+    content = long_measurement_wav()
+    for limit, stop in (("2", "limit"), ("3600", "cancel")):
+        proc, base = start_server(f"sqlite:///{tmp_path / f'{stop}.db'}", "--workers", "1", "--no-auth",
+                                  job_time_limit=limit)
+        try:
+            with httpx.Client(base_url=base, timeout=60) as c:
+                job = c.post("/v1/analyses", params=params, content=content,
+                             headers={"content-type": "application/octet-stream"}).json()
+                if stop == "cancel":
+                    wait_for(c, job["id"], statuses=("running",))
+                    assert c.post(f"/v1/jobs/{job['id']}/cancel").status_code == 200
+                    assert wait_for(c, job["id"])["status"] == "cancelled"
+                else:
+                    done = wait_for(c, job["id"])
+                    assert done["status"] == "failed" and "wall-time limit of 2 s" in done["error"], done
+                assert c.get("/v1/jobs", params={"status": "running"}).json()["jobs"] == []
+        finally:
+            stop_server(proc)

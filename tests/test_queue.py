@@ -12,7 +12,6 @@ from app.scenario import load_scenario
 from app.store.db import make_engine, session_factory
 from app.store.migrate import downgrade, upgrade
 from app.store.models import Artefact, Base, Job, Result
-from tests.databases import database_url  # noqa: F401  (the SQLite / PostgreSQL fixture)
 
 SCENARIO = load_scenario({"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01}})
 

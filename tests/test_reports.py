@@ -115,3 +115,14 @@ def test_bad_signals_give_one_line_and_no_file(tmp_path, content, args, message)
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], done.stderr
     assert not (tmp_path / "r.pdf").exists()
+
+
+def test_the_report_states_the_search_the_analysis_used(outer_result, tmp_path):
+    from app.analysis import analyze_result
+
+    analysis = analyze_result(outer_result, "acc_sensor", tolerance=0.03, threshold_db=8.0)
+    pdf = tmp_path / "custom.pdf"
+    write_pdf(report_for_simulation(outer_result, "acc_sensor", analysis=analysis), pdf)
+    text = subprocess.run(["pdftotext", "-l", "1", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+    assert "line search ±3 %, detection 8 dB" in " ".join(text.split())
+    assert analysis.summary()["tolerance"] == 0.03 and analysis.summary()["threshold_db"] == 8.0

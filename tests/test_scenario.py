@@ -5,7 +5,8 @@ from pydantic import ValidationError
 
 from app.core.config import get_settings
 from app.scenario import Scenario, load_scenario
-from app.scenario.errors import field_errors
+from app.scenario.errors import field_errors, field_path
+from app.scenario.limits import ScenarioLimits, check_limits
 
 
 def error_locations(data: dict) -> dict[str, str]:
@@ -67,7 +68,6 @@ def test_catalog_designation_fills_geometry_and_explicit_fields_win():
         ({"bearing": {"ball_stiffness": math.inf}}, "bearing.ball_stiffness", "finite number"),
         ({"operation": {"speed_profile": [[0, 10], [0, 20]]}}, "operation.speed_profile", "strictly increasing"),
         ({"operation": {"speed_profile": [[0, -1]]}}, "operation.speed_profile", "[0, 1000] Hz"),
-        ({"simulation": {"duration": 20, "sample_rate": 100000}}, "simulation.duration", "exceeds the limit"),
         ({"simulation": {"duration": 1, "record_from": 1}}, "simulation.record_from", "before the end"),
         ({"outputs": ["acc_x", "acc_z"]}, "outputs[1]", "unknown channel 'acc_z'"),
         ({"outputs": ["ball_force_10"]}, "outputs[0]", "has 9 balls"),
@@ -99,13 +99,21 @@ def test_several_errors_are_reported_together():
     assert {"defects[0].ball", "defects[1].width", "outputs[0]"} <= set(errors)
 
 
-def test_sample_cap_is_a_setting(monkeypatch):
-    small = {"simulation": {"duration": 1.0, "sample_rate": 50000}}
-    load_scenario(small)
+def test_a_scenario_is_valid_whatever_the_environment_and_the_limits_are_the_server_s(monkeypatch):
+    big = {"simulation": {"duration": 20, "sample_rate": 100000}, "defects": [{"location": "outer"}] * 3}
     monkeypatch.setenv("BENCH_MAX_SAMPLES_PER_CHANNEL", "10000")
     get_settings.cache_clear()
     try:
-        assert "simulation.duration" in error_locations(small)
+        scenario = load_scenario(big)  # the settings do not decide validity
+        with pytest.raises(ValidationError) as refused:
+            check_limits(scenario, ScenarioLimits.of(get_settings()))
+        errors = {field_path(tuple(e["loc"])): e["msg"] for e in refused.value.errors()}
+        assert "this server's limit of 10000" in errors["simulation.duration"]
+        with pytest.raises(ValidationError) as refused:
+            check_limits(scenario, ScenarioLimits(max_defects=2, max_simulated_seconds=10))
+        errors = [field_path(tuple(e["loc"])) for e in refused.value.errors()]
+        assert errors == ["simulation.duration", "simulation.duration", "defects"]
+        assert check_limits(load_scenario({}), ScenarioLimits()).simulation.duration == 1.0
     finally:
         monkeypatch.delenv("BENCH_MAX_SAMPLES_PER_CHANNEL")
         get_settings.cache_clear()

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from app.analysis.constants import DEFAULT_NOISE_FLOOR
 from app.analysis.envelope import bandpass, prewhiten, squared_envelope_spectrum
 from app.analysis.faults import Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families
 from app.analysis.kurtogram import Kurtogram, band_kurtosis, fast_kurtogram
@@ -16,7 +18,6 @@ from app.engine.frequencies import FaultFrequencies, fault_frequencies
 # Above this relative spread of the speed the spectrum is taken against shaft orders.
 VARIABLE_SPEED = 0.01
 MIN_SAMPLES = 1024
-DEFAULT_NOISE_FLOOR = 0.01  # m/s^2 RMS, about 1 mg
 
 
 class AnalysisError(ValueError):
@@ -48,6 +49,8 @@ class Analysis:
     metrics_band: SignalMetrics
     prewhitened: bool
     noise_floor: float
+    tolerance: float  # relative half-width of the line search
+    threshold_db: float  # a line's ratio to the local median to count as detected
 
     def family(self, name: str) -> FamilyResult:
         return next(f for f in self.families if f.name == name)
@@ -70,6 +73,8 @@ class Analysis:
             "metrics": {"raw": self.metrics_raw.as_dict(), "band": self.metrics_band.as_dict()},
             "prewhitened": self.prewhitened,
             "noise_floor": self.noise_floor,
+            "tolerance": self.tolerance,
+            "threshold_db": self.threshold_db,
         }
 
 
@@ -90,7 +95,8 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
             contact_angle_deg: float = 0.0, speed_hz: float | None = None, omega: np.ndarray | None = None,
             band: str | tuple[float, float] | None = "kurtogram", prewhitening: bool = False,
             harmonics: int = 5, tolerance: float = 0.02, threshold_db: float = 6.0,
-            noise_floor: float = DEFAULT_NOISE_FLOOR, min_kurtosis: float = 2.0) -> Analysis:
+            noise_floor: float = DEFAULT_NOISE_FLOOR, min_kurtosis: float = 2.0,
+            checkpoint: Callable[[], None] | None = None) -> Analysis:
     """Envelope analysis of a vibration signal of a rolling-element bearing.
 
     Parameters
@@ -110,6 +116,8 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         reach the noise's power in the band in the SES to count, so that a noise-free simulated
         signal is judged as a real sensor would see it; 0 disables it.
     min_kurtosis : spectral kurtosis of the band below which no defect is diagnosed
+    checkpoint : called between the stages (and the kurtogram's levels); a job's stop check,
+        which may raise to end the analysis
 
     Raises
     ------
@@ -139,14 +147,16 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         raise AnalysisError(f"the record ({x.size / fs:.3g} s) is shorter than three periods of the "
                             f"cage frequency ({lowest:.3g} Hz): too short to resolve the fault families")
 
+    check = checkpoint or (lambda: None)
     signal = prewhiten(x) if prewhitening else x
+    check()
     kurtogram = None
     if band == "kurtogram":
         # The envelope must hold the highest line searched (and its sidebands) twice over.
         highest = harmonics * max(freqs.bpfi + freqs.shaft, freqs.edf + freqs.ftf, freqs.bpfo)
         peak_speed = float(np.max(omega)) / (2 * np.pi) if omega is not None else speed_hz
         kurtogram = fast_kurtogram(signal, fs, noise_floor=noise_floor,
-                                   min_bandwidth=2 * highest * peak_speed / speed_hz)
+                                   min_bandwidth=2 * highest * peak_speed / speed_hz, checkpoint=check)
         chosen, source = kurtogram.band, "kurtogram"
     elif band is None or band == "full":
         chosen, source = (0.0, fs / 2), "full"
@@ -155,6 +165,7 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         if not 0 <= chosen[0] < chosen[1] <= fs / 2:
             raise AnalysisError(f"band {chosen[0]:g}-{chosen[1]:g} Hz does not fit in 0-{fs / 2:g} Hz")
 
+    check()
     filtered = bandpass(signal, fs, chosen)
     # The sensor's noise, as a seeded white signal through the same chain: its SES median is the
     # lowest floor a line is judged against.
@@ -169,6 +180,7 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         spectrum_x, spectrum = squared_envelope_spectrum(signal, fs, chosen)
         noise_ses = None if noise is None else squared_envelope_spectrum(noise, fs, chosen)[1]
         search = freqs
+    check()
     floor = 0.0 if noise_ses is None else float(np.median(noise_ses[1:]))
     band_noise_power = noise_floor**2 * (chosen[1] - chosen[0]) / (fs / 2)
     families = evaluate_families(spectrum_x, spectrum, fault_families(search, harmonics), tolerance,
@@ -179,7 +191,7 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         speed_spread=spread, domain=domain, frequencies=search, spectrum_x=spectrum_x,
         spectrum=spectrum, families=families,
         diagnosis=diagnose(families, sk, min_kurtosis=min_kurtosis, tolerance=tolerance),
-        noise_floor=noise_floor,
+        noise_floor=noise_floor, tolerance=tolerance, threshold_db=threshold_db,
         metrics_raw=signal_metrics(x), metrics_band=signal_metrics(filtered), prewhitened=prewhitening,
     )
 

@@ -8,6 +8,7 @@ the same bands and the same statistic, at O(N log N) per level.
 """
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,7 +74,7 @@ def band_kurtosis(x: np.ndarray, fs: float, band: tuple[float, float], noise_flo
 
 def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
                    noise_floor: float = 0.0, usable_fraction: float = 0.8,
-                   min_bandwidth: float = 0.0) -> Kurtogram:
+                   min_bandwidth: float = 0.0, checkpoint: Callable[[], None] | None = None) -> Kurtogram:
     """Kurtogram of ``x`` (sample rate ``fs`` Hz) down to bands of fs / 2^(max_level + 1).
 
     ``max_level`` defaults to what keeps at least 256 samples in the narrowest band's envelope
@@ -85,7 +86,8 @@ def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
     the anti-aliasing filter's transition band (the engine's filter is flat to 0.8 x fs/2, as a
     DAQ's), whose content is attenuated and not to be trusted.  Bands narrower than
     ``min_bandwidth`` (Hz) are not candidates either: a band must be wider than twice the highest
-    modulation frequency its envelope is to show.
+    modulation frequency its envelope is to show.  ``checkpoint`` is called before each level
+    (a job's stop check: it may raise).
     """
     x = np.asarray(x, dtype=float)
     if max_level is None:
@@ -94,6 +96,8 @@ def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
     noise_per_bin = noise_floor**2 * x.size  # E|X_k|^2 of white noise of that RMS
     levels, rows = [], []
     for k in range(max_level + 1):
+        if checkpoint is not None:
+            checkpoint()
         for n_bands, level in ((2**k, float(k)), (3 * 2 ** (k - 1), k + math.log2(1.5))):
             if k == 0 and n_bands != 1:
                 continue

@@ -25,13 +25,13 @@ class Signal:
 def _sample_rate(given: float | None, time: np.ndarray | None, source: str) -> float:
     if given is not None:
         if not given > 0:
-            raise AnalysisError("--sample-rate must be positive")
+            raise AnalysisError("the sample rate must be positive")
         return float(given)
     if time is not None and time.size > 1:
         step = float(np.median(np.diff(time)))
         if step > 0:
             return 1.0 / step
-    raise AnalysisError(f"{source} has no time column or sample rate: give --sample-rate")
+    raise AnalysisError(f"{source} has no time column: its sample rate must be given")
 
 
 def _pick(columns: dict[str, np.ndarray], channel: str | None, source: str) -> str:

@@ -1,16 +1,20 @@
-"""Dependencies of the routes: the session factory and the caller's identity."""
+"""Dependencies of the routes: the session factory, the caller's identity, the JSON body, the
+job filters of listings and datasets."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
-import json
-
-from fastapi import Header, Request
+from fastapi import Header, Query, Request
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.api.problems import Problem
 from app.auth.keys import find_key
+from app.scenario.catalog import lookup_bearing
+from app.store.models import Job
+
+Factory = sessionmaker[Session]
 
 
 @dataclass(frozen=True)
@@ -63,3 +67,29 @@ def refuse_callback_without_secret(callback_url: str | None, settings) -> None:
     if callback_url and not settings.webhook_secret:
         message = "this server signs no webhooks (BENCH_WEBHOOK_SECRET is unset): callbacks are off"
         raise Problem(422, f"callback_url: {message}", [{"field": "callback_url", "message": message}])
+
+
+class JobFilter:
+    """The filters of a job listing (and of a dataset of jobs), as query parameters."""
+
+    def __init__(self, tag: str | None = None,
+                 defect: str | None = Query(None, pattern="^(outer|inner|ball|none)$",
+                                            description="defect location, or none for healthy bearings"),
+                 bearing: str | None = Query(None, max_length=50, description="catalog designation")):
+        self.tag, self.defect, self.bearing = tag, defect, bearing
+
+    def apply(self, query):
+        # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
+        if self.defect == "none":
+            query = query.where(Job.scenario.contains('"defects":[]'))
+        elif self.defect:
+            query = query.where(Job.scenario.contains(f'"location":"{self.defect}"'))
+        if self.bearing:
+            try:
+                designation = lookup_bearing(self.bearing).designation
+            except KeyError as exc:
+                raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
+            query = query.where(Job.scenario.contains(f'"designation":"{designation}"'))
+        if self.tag:
+            query = query.where(Job.tags.contains(json.dumps(self.tag), autoescape=True))
+        return query

@@ -62,8 +62,13 @@ def validation_errors(exc: ValidationError, prefix: tuple = ()) -> list[dict]:
 
 def validated(model, data, prefix: tuple = ()):
     """``model.model_validate(data)``, or a 422 problem naming each invalid field."""
+    return checked(model.model_validate, data, prefix=prefix)
+
+
+def checked(check, *args, prefix: tuple = ()):
+    """``check(*args)``, or a 422 problem naming each field of the ValidationError it raised."""
     try:
-        return model.model_validate(data)
+        return check(*args)
     except ValidationError as exc:
         errors = validation_errors(exc, prefix)
         raise Problem(422, "; ".join(f"{e['field']}: {e['message']}" for e in errors), errors) from None

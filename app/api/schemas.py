@@ -1,19 +1,15 @@
-"""Request and response bodies of the API."""
+"""Request and response bodies of the API (the views it shares with the webhooks are in :mod:`app.views`)."""
 
 from __future__ import annotations
 
-import json
-from datetime import UTC, datetime
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictInt, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 
-from app.store.models import Job
+from app.views import JobView, SweepView, UtcDateTime
 from app.webhooks import CallbackUrl
 
-
-# The database stores naive UTC; the API says so (RFC 3339 needs the offset).
-UtcDateTime = Annotated[datetime, AfterValidator(lambda d: d if d.tzinfo else d.replace(tzinfo=UTC))]
+__all__ = ["JobPage", "JobRequest", "JobView", "SweepMemberView", "SweepView", "WorkerView"]
 
 
 class JobRequest(BaseModel):
@@ -27,40 +23,6 @@ class JobRequest(BaseModel):
     cache: bool = Field(True, description="reuse the stored result of an identical earlier scenario "
                                           "(same content, seed and engine version)")
     callback_url: CallbackUrl | None = None
-
-
-class JobView(BaseModel):
-    id: str
-    kind: str = Field(description="simulation, or analysis (of an uploaded measurement)")
-    status: str
-    progress: float
-    attempts: int
-    max_attempts: int
-    priority: int
-    tags: list[str]
-    error: str | None
-    scenario_hash: str
-    report: bool
-    cached_from: str | None = Field(description="the job whose stored result this one reuses (result cache)")
-    sweep_id: str | None
-    created_at: UtcDateTime
-    started_at: UtcDateTime | None
-    finished_at: UtcDateTime | None
-    links: dict[str, str]
-
-    @classmethod
-    def of(cls, job: Job) -> JobView:
-        base = f"/v1/jobs/{job.id}"
-        links = {"self": base, "cancel": f"{base}/cancel"}
-        if job.status == "succeeded":
-            links.update(result=f"{base}/result", signals=f"{base}/signals?format=npz")
-            if job.report:
-                links["report"] = f"{base}/report.pdf"
-        return cls(id=job.id, kind=job.kind, status=job.status, progress=job.progress, attempts=job.attempts,
-                   max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
-                   scenario_hash=job.scenario_hash, report=job.report, cached_from=job.cached_from,
-                   sweep_id=job.sweep_id, created_at=job.created_at, started_at=job.started_at,
-                   finished_at=job.finished_at, links=links)
 
 
 class JobPage(BaseModel):
@@ -78,28 +40,6 @@ class WorkerView(BaseModel):
     stopped_at: UtcDateTime | None
     jobs_done: int
     current_job_id: str | None
-
-
-class SweepView(BaseModel):
-    id: str
-    name: str
-    status: str = Field(description="queued, running, succeeded, failed (a member failed) or cancelled")
-    members: int = Field(description="jobs of the sweep (design points x repetitions)")
-    counts: dict[str, int] = Field(description="members by job status")
-    progress: float = Field(description="mean progress of the members, 0 to 1")
-    cached: int = Field(description="members answered from the result cache")
-    created_at: UtcDateTime
-    links: dict[str, str]
-
-    @classmethod
-    def of(cls, status) -> SweepView:
-        sweep = status.sweep
-        base = f"/v1/sweeps/{sweep.id}"
-        return cls(id=sweep.id, name=sweep.name, status=status.status, members=sweep.members,
-                   counts={s: status.counts.get(s, 0) for s in ("queued", "running", "succeeded", "failed", "cancelled")},
-                   progress=status.progress, cached=status.cached, created_at=sweep.created_at,
-                   links={"self": base, "jobs": f"{base}/jobs", "dataset": f"{base}/dataset?format=h5",
-                          "report": f"{base}/report.pdf", "cancel": f"{base}/cancel"})
 
 
 class SweepMemberView(BaseModel):

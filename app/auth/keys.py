@@ -9,8 +9,7 @@ import uuid
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.jobs.queue import utcnow
-from app.store.db import transaction
+from app.store.db import transaction, utcnow
 from app.store.models import ApiKey
 
 PREFIX = "bk_"

@@ -5,6 +5,8 @@ from functools import lru_cache
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from app.store.status import DEFAULT_MAX_ATTEMPTS
+
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="BENCH_", extra="ignore")
@@ -25,7 +27,7 @@ class Settings(BaseSettings):
         "postgresql+psycopg://user:password@host:5432/db.",
     )
     lease_seconds: float = Field(30.0, gt=0, description="A running job's lease, renewed by heartbeats, s.")
-    max_attempts: int = Field(3, gt=0, description="Runs of a job before it fails for good.")
+    max_attempts: int = Field(DEFAULT_MAX_ATTEMPTS, gt=0, description="Runs of a job before it fails for good.")
     max_request_bytes: int = Field(1_000_000, gt=0, description="Largest job submission body, bytes (413 above).")
     max_upload_bytes: int = Field(100_000_000, gt=0, description="Largest measured-signal upload, bytes (413 above).")
     max_queued_per_key: int = Field(10_000, gt=0, description="Queued jobs one API key may have (429 above).")
@@ -39,7 +41,7 @@ class Settings(BaseSettings):
         None, max_length=100, pattern="^[^:]+$", description="Host part of the worker identities (default: the host name).")
     webhook_secret: str | None = Field(
         None, pattern="^whsec_[A-Za-z0-9+/=]+$", description="Standard Webhooks secret (whsec_<base64>) that signs "
-        "completion callbacks; unset: callbacks are refused (bench webhooks secret makes one).")
+        "completion callbacks; unset: callbacks are refused (`bench webhook-secret` makes one).")
     webhook_retry_seconds: float = Field(5.0, gt=0, description="First retry delay of a failed callback, s; "
                                                                  "doubled per attempt, at most an hour.")
     log_format: str = Field("text", pattern="^(text|json)$", description="Log lines as text or as JSON objects.")

@@ -1,5 +1,6 @@
-"""Numba kernel of the bench: 5-DoF defective bearing (paper eq. 1-37), and in bench mode the DC
-drive and the electro-hydraulic loading (eq. 43-58) in the same fixed-step RK4 loop.
+"""Numba right-hand side of the bench: 5-DoF defective bearing (paper eq. 1-37), and in bench mode
+the DC drive and the electro-hydraulic loading (eq. 43-58), integrated together by one of the
+kernels (ETDRK4 by default, classical RK4 as the reference).
 
 State vector ``y`` (float64[N_STATE], or float64[N_STATE_BENCH] in bench mode):
 

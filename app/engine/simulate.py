@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import time as wallclock
 from collections.abc import Callable
@@ -31,6 +30,7 @@ from app.engine.splitting import exponential_operators, linear_part
 from app.engine.stepping import BearingModes, plan_steps, rk4_stable_step
 from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import Scenario, load_scenario
+from app.signals import write_npz
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
 ENGINE_VERSION = "0.5.0"
@@ -83,13 +83,9 @@ class SimulationResult:
         }
 
     def save_npz(self, path: str | Path) -> None:
-        """Write one array per channel plus ``scenario`` and ``metadata`` JSON strings."""
-        np.savez_compressed(
-            path,
-            **self.channels,
-            scenario=np.array(json.dumps(self.scenario)),
-            metadata=np.array(json.dumps(self.info())),
-        )
+        """Write the signals file (:mod:`app.signals`): every channel in float64, the scenario and
+        :meth:`info`."""
+        write_npz(path, self.channels, self.scenario, self.info())
 
 
 def _record_rows(outputs: list[str], n_balls: int, rig_rows: int) -> tuple[list[str], np.ndarray]:

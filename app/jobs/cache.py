@@ -2,8 +2,8 @@
 
 Same canonical scenario (seed included: ``scenario_hash``), same engine version, signals not
 pruned, and a report if this job wants one: the result and artefacts are copied inside the database
-(``INSERT ... SELECT``, no blob passes through Python) and the job is born succeeded, with
-``cached_from`` naming the job that ran the simulation.
+(``INSERT ... SELECT``, no blob passes through Python); the queue then makes the job succeeded at
+birth, with ``cached_from`` naming the job that ran the simulation.
 """
 
 from __future__ import annotations
@@ -12,19 +12,21 @@ from sqlalchemy import insert, literal, null, select
 from sqlalchemy.orm import Session
 
 from app.store.models import Artefact, Job, Result
+from app.store.status import JobStatus
 
 
-def reuse(session: Session, job: Job, engine_version: str, now) -> bool:
-    """Give ``job`` (added, not yet committed) a stored result if one exists; True if it did."""
+def reuse(session: Session, job: Job, engine_version: str, now) -> str | None:
+    """Copy a stored result to ``job`` (added, not yet committed) if one exists; returns the id
+    of the job that ran it (None: nothing reused)."""
     query = (select(Job.id, Job.cached_from).join(Result, Result.job_id == Job.id)
-             .where(Job.scenario_hash == job.scenario_hash, Job.status == "succeeded", Job.id != job.id,
+             .where(Job.scenario_hash == job.scenario_hash, Job.status == JobStatus.SUCCEEDED, Job.id != job.id,
                     Result.engine_version == engine_version, Result.pruned_at.is_(None))
              .order_by(Job.finished_at, Job.id).limit(1))
     if job.report:
         query = query.where(Job.report.is_(True))
     source = session.execute(query).first()
     if source is None:
-        return False
+        return None
     session.execute(insert(Result).from_select(
         ["job_id", "summary", "signals", "sample_rate", "engine_version", "created_at", "pruned_at"],
         select(literal(job.id), Result.summary, Result.signals, Result.sample_rate, Result.engine_version,
@@ -34,6 +36,4 @@ def reuse(session: Session, job: Job, engine_version: str, now) -> bool:
             ["job_id", "name", "media_type", "content", "etag", "created_at"],
             select(literal(job.id), Artefact.name, Artefact.media_type, Artefact.content, Artefact.etag,
                    literal(now)).where(Artefact.job_id == source.id)))
-    job.status, job.progress, job.started_at, job.finished_at = "succeeded", 1.0, now, now
-    job.cached_from = source.cached_from or source.id
-    return True
+    return source.cached_from or source.id

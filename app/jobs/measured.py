@@ -1,6 +1,6 @@
-"""Measured signals as jobs (``POST /v1/analyses``): the upload and its parameters in, the same
-analysis summary, report and figures as a simulation out, so a lab can hold its own measurement
-beside the bench's."""
+"""Measured signals (``POST /v1/analyses``): the upload's parameters, reading and analysing the
+upload, and the stored simulation a report may compare it with.  The job that runs it is
+:mod:`app.jobs.handlers.analysis`."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import json
 import tempfile
 from pathlib import Path
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from app.analysis.constants import DEFAULT_NOISE_FLOOR
 
 FORMATS = ("csv", "npz", "wav")
 
@@ -28,7 +29,7 @@ class AnalysisRequest(BaseModel):
     band_high: float | None = Field(None, gt=0)
     full_band: bool = False
     prewhiten: bool = False
-    noise_floor: float = Field(0.01, ge=0, description="sensor noise RMS in the signal's unit")
+    noise_floor: float = Field(DEFAULT_NOISE_FLOOR, ge=0, description="sensor noise RMS in the signal's unit")
     unit: str = Field("m/s^2", max_length=20)
     name: str = Field("", max_length=200)
     report: bool = True
@@ -46,8 +47,9 @@ def read_upload(content: bytes, request: AnalysisRequest):
         return read_signal(path, request.channel, request.sample_rate)
 
 
-def analyse_upload(content: bytes, request: AnalysisRequest):
-    """(signal, analysis, bearing entry); raises AnalysisError (bad file, too short) or KeyError (bearing)."""
+def analyse_upload(content: bytes, request: AnalysisRequest, checkpoint=None):
+    """(signal, analysis, bearing entry); raises AnalysisError (bad file, too short) or KeyError
+    (bearing).  ``checkpoint`` as for :func:`app.analysis.analyze`."""
     from app.analysis import analyze
     from app.scenario import lookup_bearing
 
@@ -59,56 +61,8 @@ def analyse_upload(content: bytes, request: AnalysisRequest):
     analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
                        pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
                        speed_hz=request.speed_hz, omega=omega, band=band, prewhitening=request.prewhiten,
-                       noise_floor=request.noise_floor)
+                       noise_floor=request.noise_floor, checkpoint=checkpoint)
     return signal, analysis, entry
-
-
-def reference_analysis(signals: bytes, summary: dict):
-    """The analysis of a stored simulation (its signals NPZ and summary), for the comparison page."""
-    import io
-
-    from app.analysis import analyze
-
-    channel = summary["analysis"]["channel"]
-    with np.load(io.BytesIO(signals), allow_pickle=False) as stored:
-        x, t, scenario = stored[channel], stored["time"], json.loads(str(stored["scenario"]))
-    b = scenario["bearing"]
-    return analyze(x.astype(float), 1 / (t[1] - t[0]), n_balls=b["n_balls"], ball_diameter=b["ball_diameter"],
-                   pitch_diameter=b["pitch_diameter"], contact_angle_deg=b["contact_angle_deg"],
-                   speed_hz=summary["analysis"]["speed_hz"])
-
-
-def run_analysis(content: bytes, request: AnalysisRequest, reference=None):
-    """What a worker does with an analysis job: the JobOutput of a measured signal.  ``reference``
-    is (signals NPZ, summary, label) of the simulation to compare with."""
-    from app.jobs.execute import JobOutput, pack_signals, render_artefacts
-    from app.reports import ReportInput
-
-    signal, analysis, entry = analyse_upload(content, request)
-    time = np.arange(signal.x.size) / signal.fs
-    summary = {"provenance": {"kind": "measured", "request": request.model_dump(), "samples": int(signal.x.size),
-                              "sample_rate": signal.fs, "channel": signal.channel},
-               "characteristic_frequencies": analysis.frequencies.as_dict(),
-               "analysis": {"channel": signal.channel, **analysis.summary()}}
-    artefacts = []
-    if request.report:
-        details = {"bearing": f"{entry.designation} ({entry.description})",
-                   "speed": f"{analysis.speed_hz:.3f} Hz", "samples": f"{signal.x.size} at {signal.fs:g} Hz"}
-        compared = None
-        if reference is not None:
-            signals, reference_summary, label = reference
-            compared = (reference_analysis(signals, reference_summary), label)
-            details["compared with"] = label
-        report = ReportInput(title=f"Measured signal: {request.name or signal.channel}", time=time, signal=signal.x,
-                             channel=signal.channel, unit=request.unit, analysis=analysis, omega=signal.omega,
-                             details=details, reference=compared)
-        artefacts = render_artefacts(report)
-    channels = {"time": time, signal.channel: signal.x}
-    if signal.omega is not None:
-        channels["omega"] = signal.omega
-    return JobOutput(summary=summary, signals=pack_signals(channels, {"measured": request.model_dump()},
-                                                           {"kind": "measured"}),
-                     sample_rate=signal.fs, engine_version="measured", artefacts=artefacts)
 
 
 def request_json(request: AnalysisRequest) -> str:

@@ -11,9 +11,10 @@ from sqlalchemy import case, extract, func, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app import __version__
-from app.jobs.queue import utcnow
 from app.jobs.registry import worker_state
-from app.store.models import JOB_STATUSES, Job, Worker
+from app.store.db import utcnow
+from app.store.models import Job, Worker
+from app.store.status import JobStatus
 
 DURATION_BUCKETS = (0.5, 1, 2, 5, 10, 30, 60, 120, 300, 600, 1800, 3600)  # s
 
@@ -54,9 +55,9 @@ def collect(factory: sessionmaker[Session], lease_seconds: float) -> str:
     with factory() as session:
         dialect = session.get_bind().dialect.name
         counts = dict(session.execute(select(Job.status, func.count()).group_by(Job.status)).all())
-        oldest = session.scalar(select(func.min(Job.created_at)).where(Job.status == "queued"))
+        oldest = session.scalar(select(func.min(Job.created_at)).where(Job.status == JobStatus.QUEUED))
         duration = _seconds(Job.finished_at, Job.started_at, dialect)
-        finished = Job.status.in_(("succeeded", "failed")) & Job.started_at.is_not(None)
+        finished = Job.status.in_((JobStatus.SUCCEEDED, JobStatus.FAILED)) & Job.started_at.is_not(None)
         histogram = session.execute(
             select(Job.status, func.count(), func.coalesce(func.sum(duration), 0.0),
                    *[func.sum(case((duration <= b, 1), else_=0)) for b in DURATION_BUCKETS])
@@ -66,8 +67,8 @@ def collect(factory: sessionmaker[Session], lease_seconds: float) -> str:
     out.family("bench_info", "gauge", "Version of the service answering the scrape.")
     out.sample("bench_info", 1, version=__version__)
     out.family("bench_jobs", "gauge", "Jobs in the database by status.")
-    for status in JOB_STATUSES:
-        out.sample("bench_jobs", counts.get(status, 0), status=status)
+    for status in JobStatus:
+        out.sample("bench_jobs", counts.get(status, 0), status=status.value)
     out.family("bench_oldest_queued_job_age_seconds", "gauge", "Time the oldest queued job has waited, s (0: none).")
     out.sample("bench_oldest_queued_job_age_seconds", (now - oldest).total_seconds() if oldest else 0.0)
 

@@ -14,17 +14,18 @@ from __future__ import annotations
 import hashlib
 import json
 import uuid
-from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 
 from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.orm import Session, sessionmaker, undefer
 
 from app.jobs import cache
 from app.scenario.models import Scenario
-from app.store.db import transaction
+from app.jobs.output import ArtefactData
+from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Callback, Job, Result
+from app.store.status import DEFAULT_MAX_ATTEMPTS, JobStatus
 
 
 class IdempotencyConflict(ValueError):
@@ -33,11 +34,6 @@ class IdempotencyConflict(ValueError):
 
 class NotFound(LookupError):
     """No such job."""
-
-
-def utcnow() -> datetime:
-    """Naive UTC: what the database stores on SQLite and PostgreSQL alike."""
-    return datetime.now(UTC).replace(tzinfo=None)
 
 
 def request_hash(scenario: Scenario, priority: int, tags: list[str], report: bool = True,
@@ -53,12 +49,12 @@ def new_job(scenario: Scenario, **fields) -> Job:
 
 
 def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),
-            owner_id: str | None = None, max_attempts: int = 3, report: bool = True,
+            owner_id: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True,
             idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
             now: datetime | None = None, kind: str = "simulation", content: bytes | None = None) -> Job:
     """A queued job: ``document`` is the scenario (or an analysis's parameters), ``digest_of_input``
     its content hash, ``digest`` the request hash of an idempotent submission."""
-    return Job(id=uuid.uuid4().hex, kind=kind, status="queued", priority=priority, scenario=document,
+    return Job(id=uuid.uuid4().hex, kind=kind, status=JobStatus.QUEUED, priority=priority, scenario=document,
                scenario_hash=digest_of_input, tags=json.dumps(list(tags)), owner_id=owner_id,
                idempotency_key=idempotency_key, request_hash=digest, attempts=0, max_attempts=max_attempts,
                progress=0.0, cancel_requested=False, created_at=now or utcnow(), report=report,
@@ -72,7 +68,11 @@ def add_job(session: Session, job: Job, reuse: bool = True) -> None:
     if reuse:
         from app.engine import ENGINE_VERSION
 
-        cache.reuse(session, job, ENGINE_VERSION, job.created_at)
+        source = cache.reuse(session, job, ENGINE_VERSION, job.created_at)
+        if source is not None:  # born succeeded
+            job.status, job.progress, job.started_at, job.finished_at = (
+                JobStatus.SUCCEEDED, 1.0, job.created_at, job.created_at)
+            job.cached_from = source
 
 
 def add_callback(session: Session, kind: str, subject_id: str, url: str | None) -> None:
@@ -83,7 +83,7 @@ def add_callback(session: Session, kind: str, subject_id: str, url: str | None) 
 
 
 def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int = 0, tags: list[str] = (),
-           owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = 3,
+           owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS,
            report: bool = True, reuse: bool = True, callback_url: str | None = None) -> tuple[Job, bool]:
     """Queue a job; returns (job, created).  A repeated ``idempotency_key`` of the same owner
     returns the first job if the request is the same, and raises :class:`IdempotencyConflict`
@@ -119,7 +119,7 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
 
 
 def submit_analysis(factory: sessionmaker[Session], content: bytes, request, *, owner_id: str | None = None,
-                    max_attempts: int = 3) -> Job:
+                    max_attempts: int = DEFAULT_MAX_ATTEMPTS) -> Job:
     """Queue the analysis of an uploaded measurement (``request``: an AnalysisRequest)."""
     from app.jobs.measured import request_json
 
@@ -140,18 +140,18 @@ def claim(factory: sessionmaker[Session], worker_id: str, lease_seconds: float) 
     """Atomically take the next queued job for ``worker_id``; None when the queue is empty."""
     now = utcnow()
     candidate = (
-        select(Job.id).where(Job.status == "queued")
+        select(Job.id).where(Job.status == JobStatus.QUEUED)
         .order_by(Job.priority.desc(), Job.created_at, Job.id).limit(1)
         .with_for_update(skip_locked=True).scalar_subquery()
     )
     with transaction(factory) as session:
         job_id = session.scalar(
-            update(Job).where(Job.id == candidate, Job.status == "queued")
-            .values(status="running", worker_id=worker_id, attempts=Job.attempts + 1, started_at=now,
+            update(Job).where(Job.id == candidate, Job.status == JobStatus.QUEUED)
+            .values(status=JobStatus.RUNNING, worker_id=worker_id, attempts=Job.attempts + 1, started_at=now,
                     lease_expires_at=now + timedelta(seconds=lease_seconds), progress=0.0)
             .returning(Job.id)
         )
-        return session.get(Job, job_id) if job_id else None
+        return session.get(Job, job_id, options=[undefer(Job.input)]) if job_id else None
 
 
 def heartbeat(factory: sessionmaker[Session], job_id: str, worker_id: str, progress: float,
@@ -160,7 +160,7 @@ def heartbeat(factory: sessionmaker[Session], job_id: str, worker_id: str, progr
     cancelled, or its lease was lost to the rescuer)."""
     with transaction(factory) as session:
         cancel = session.scalar(
-            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
             .values(progress=progress, lease_expires_at=utcnow() + timedelta(seconds=lease_seconds))
             .returning(Job.cancel_requested)
         )
@@ -173,38 +173,31 @@ def rescue_expired(factory: sessionmaker[Session]) -> tuple[int, int]:
     Returns (re-queued, failed).
     """
     now = utcnow()
-    expired = (Job.status == "running") & (Job.lease_expires_at < now)
+    expired = (Job.status == JobStatus.RUNNING) & (Job.lease_expires_at < now)
     with transaction(factory) as session:
         # A job whose cancellation was pending is cancelled, not re-run.
         session.execute(update(Job).where(expired, Job.cancel_requested.is_(True))
-                        .values(status="cancelled", finished_at=now, worker_id=None,
+                        .values(status=JobStatus.CANCELLED, finished_at=now, worker_id=None,
                                 error="cancelled while running (its worker stopped answering)"))
         failed = session.execute(
             update(Job).where(expired, Job.attempts >= Job.max_attempts)
-            .values(status="failed", finished_at=now, worker_id=None,
+            .values(status=JobStatus.FAILED, finished_at=now, worker_id=None,
                     error="the worker stopped answering (lease expired) on every attempt")
         ).rowcount
         requeued = session.execute(
             update(Job).where(expired, Job.attempts < Job.max_attempts)
-            .values(status="queued", worker_id=None, lease_expires_at=None, progress=0.0)
+            .values(status=JobStatus.QUEUED, worker_id=None, lease_expires_at=None, progress=0.0)
         ).rowcount
     return requeued, failed
 
 
 def _finish(session: Session, job_id: str, worker_id: str, status: str, error: str | None = None) -> bool:
     return session.scalar(
-        update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == "running")
+        update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
         .values(status=status, finished_at=utcnow(), lease_expires_at=None, error=error,
-                progress=1.0 if status == "succeeded" else Job.progress)
+                progress=1.0 if status == JobStatus.SUCCEEDED else Job.progress)
         .returning(Job.id)
     ) is not None
-
-
-@dataclass
-class ArtefactData:
-    name: str
-    media_type: str
-    content: bytes
 
 
 def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, summary: dict, signals: bytes,
@@ -215,7 +208,7 @@ def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, sum
     """
     try:
         with transaction(factory) as session:
-            if not _finish(session, job_id, worker_id, "succeeded"):
+            if not _finish(session, job_id, worker_id, JobStatus.SUCCEEDED):
                 raise _LostJob
             _store_result(session, job_id, summary, signals, sample_rate, engine_version, artefacts)
     except _LostJob:
@@ -239,21 +232,21 @@ def _store_result(session, job_id, summary, signals, sample_rate, engine_version
 def fail(factory: sessionmaker[Session], job_id: str, worker_id: str, error: str) -> bool:
     """Mark a running job failed with ``error``; False if the worker no longer holds it."""
     with transaction(factory) as session:
-        return _finish(session, job_id, worker_id, "failed", error)
+        return _finish(session, job_id, worker_id, JobStatus.FAILED, error)
 
 
 def release(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
     """Hand a running job back to the queue (the worker is shutting down); the attempt does not count.
     A job whose cancellation is pending is cancelled instead."""
     with transaction(factory) as session:
-        held = (Job.id == job_id) & (Job.worker_id == worker_id) & (Job.status == "running")
+        held = (Job.id == job_id) & (Job.worker_id == worker_id) & (Job.status == JobStatus.RUNNING)
         if session.scalar(update(Job).where(held, Job.cancel_requested.is_(True))
-                          .values(status="cancelled", finished_at=utcnow(), error="cancelled while running")
+                          .values(status=JobStatus.CANCELLED, finished_at=utcnow(), error="cancelled while running")
                           .returning(Job.id)):
             return True
         return session.scalar(
             update(Job).where(held)
-            .values(status="queued", worker_id=None, lease_expires_at=None, progress=0.0,
+            .values(status=JobStatus.QUEUED, worker_id=None, lease_expires_at=None, progress=0.0,
                     attempts=Job.attempts - 1)
             .returning(Job.id)
         ) is not None
@@ -262,17 +255,22 @@ def release(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool
 def mark_cancelled(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
     """The worker stopped a job whose cancellation was requested."""
     with transaction(factory) as session:
-        return _finish(session, job_id, worker_id, "cancelled", "cancelled while running")
+        return _finish(session, job_id, worker_id, JobStatus.CANCELLED, "cancelled while running")
+
+
+def cancel_where(session: Session, selected) -> None:
+    """Cancel the queued jobs that ``selected`` (a condition on Job) picks at once, and ask the
+    workers of the running ones to stop.  Finished jobs are left as they are."""
+    # Conditional updates: a job claimed or finished meanwhile is never overwritten.
+    session.execute(update(Job).where(selected, Job.status == JobStatus.QUEUED)
+                    .values(status=JobStatus.CANCELLED, finished_at=utcnow()))
+    session.execute(update(Job).where(selected, Job.status == JobStatus.RUNNING).values(cancel_requested=True))
 
 
 def cancel(factory: sessionmaker[Session], job_id: str) -> Job:
-    """Cancel a queued job at once; ask the worker of a running one to stop.  Finished jobs are
-    left as they are.  Raises :class:`NotFound`."""
+    """Cancel one job (:func:`cancel_where`); returns it.  Raises :class:`NotFound`."""
     with transaction(factory) as session:
-        # Conditional updates: a job claimed or finished meanwhile is never overwritten.
-        session.execute(update(Job).where(Job.id == job_id, Job.status == "queued")
-                        .values(status="cancelled", finished_at=utcnow()))
-        session.execute(update(Job).where(Job.id == job_id, Job.status == "running").values(cancel_requested=True))
+        cancel_where(session, Job.id == job_id)
         job = session.get(Job, job_id, populate_existing=True)
         if job is None:
             raise NotFound(job_id)

@@ -11,8 +11,7 @@ from datetime import timedelta
 from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.jobs.queue import utcnow
-from app.store.db import transaction
+from app.store.db import transaction, utcnow
 from app.store.models import Worker
 
 FORGET_AFTER = timedelta(days=1)  # stopped or silent workers are dropped from the registry after this

@@ -12,8 +12,7 @@ from datetime import datetime, timedelta
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.jobs.queue import utcnow
-from app.store.db import transaction
+from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Job, Result
 
 

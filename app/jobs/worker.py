@@ -3,7 +3,7 @@
 ``bench worker --concurrency N`` runs the supervisor.  Each worker process takes jobs one at a time,
 renews its lease from a heartbeat thread for as long as a job runs, stops when the job is cancelled,
 and exits after ``max_jobs`` jobs to be replaced (so no per-process cache or leak grows without
-bound).  On SIGTERM a worker stops its simulation between chunks and hands the job back.
+bound).  On SIGTERM a worker stops its job at the job's next checkpoint and hands it back.
 
 The database may go away (a PostgreSQL restart, a network cut): every database call of a worker is
 retried with back-off until it answers again, and a result that cannot be stored before its lease
@@ -12,7 +12,6 @@ expires is simply run again elsewhere; the queue's holder checks keep that to on
 
 from __future__ import annotations
 
-import json
 import logging
 import multiprocessing
 import os
@@ -23,106 +22,79 @@ import time
 import traceback
 import uuid
 
-from sqlalchemy.exc import InterfaceError, OperationalError
-
 from app.core.config import Settings, get_settings
 from app.core.processes import single_threaded_children
 from app.jobs import queue, registry
+from app.jobs.output import JobStopped
+from app.store.db import DATABASE_UNAVAILABLE, persist
+from app.store.status import JobStatus
 
 log = logging.getLogger("bench.worker")
 HEARTBEAT_SECONDS = 1.0
 IDLE_SLEEP = 0.05  # s between claims on an empty queue: the latency floor of a job
 PRUNE_INTERVAL = 3600.0  # s between two retention passes of a supervisor
-# What a lost or restarting database raises (SQLite's "database is locked" included): worth a retry.
-DATABASE_UNAVAILABLE = (OperationalError, InterfaceError)
 
 
 def worker_identity(host: str | None = None) -> str:
     return f"{host or socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
 
 
-def persist(call, what: str, give_up=lambda: False, max_delay: float = 5.0):
-    """``call()``, retried with back-off while the database is unavailable (or until ``give_up()``)."""
-    delay = 0.1
-    while True:
-        try:
-            return call()
-        except DATABASE_UNAVAILABLE as exc:
-            if give_up():
-                raise
-            log.warning("%s: database unavailable (%s); retrying in %.1f s", what,
-                        str(exc).splitlines()[0][:200], delay, extra={"operation": what})
-            time.sleep(delay)
-            delay = min(2 * delay, max_delay)
-
-
 def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_done: int = 0) -> str:
-    """Run a claimed job to its end; returns the final status.
+    """Run a claimed job to its end with its kind's handler (:mod:`app.jobs.handlers`); returns
+    the final status ("lost" when the job was no longer this worker's to record).
 
     A heartbeat thread renews the lease every HEARTBEAT_SECONDS for the whole job, analysis and
-    report rendering included, and raises the stop flag when the job is cancelled or lost; the
-    simulation's progress callback reads that flag between chunks, and the job's wall-time limit.
+    report rendering included, reports the context's progress, and raises the stop flag when the
+    job is cancelled or lost; the handler's checkpoints read that flag, the worker's shutdown and
+    the job's wall-time limit.
     """
-    from app.engine import SimulationCancelled
-    from app.jobs.execute import run_scenario
+    from app.jobs.handlers import HANDLERS, JobContext
 
-    state = {"progress": 0.0, "stop": False, "timed_out": False}
+    lost = threading.Event()
     finished = threading.Event()
-    started = time.monotonic()
+    context = JobContext(factory, lambda: lost.is_set() or stopping(), settings.job_time_limit)
 
     def beat():
         while not finished.wait(HEARTBEAT_SECONDS):
             try:
-                alive = queue.heartbeat(factory, job.id, worker_id, state["progress"], settings.lease_seconds)
+                alive = queue.heartbeat(factory, job.id, worker_id, context.progress, settings.lease_seconds)
                 registry.seen(factory, worker_id, job.id, jobs_done)
             except Exception as exc:  # a database hiccup: try again at the next beat
                 log.warning("heartbeat of job %s failed: %s", job.id, str(exc).splitlines()[0][:200],
                             extra={"job_id": job.id, "worker_id": worker_id})
                 continue
             if not alive:
-                state["stop"] = True
+                lost.set()
                 return
 
     heart = threading.Thread(target=beat, name=f"heartbeat-{job.id[:8]}", daemon=True)
     heart.start()
 
-    def progress(fraction: float):
-        state["progress"] = 0.9 * fraction  # the rest is analysis and report
-        if time.monotonic() - started > settings.job_time_limit:
-            state["timed_out"] = True
-        return False if (state["stop"] or state["timed_out"] or stopping()) else None
-
     def stored(call, what: str) -> bool:
         return persist(call, f"{what} job {job.id}")
 
     try:
-        if job.kind == "analysis":
-            from app.jobs.measured import AnalysisRequest, run_analysis, stored_reference
-
-            request = AnalysisRequest.model_validate_json(job.scenario)
-            reference = stored_reference(factory, request.compare_with) if request.compare_with else None
-            output = run_analysis(job.input, request, reference)
-        else:
-            output = run_scenario(json.loads(job.scenario), progress, report=job.report)
-    except SimulationCancelled:
+        output = HANDLERS[job.kind](job, context)
+    except JobStopped:
         finished.set()
         # Each store returns False when the job is no longer this worker's (its lease was lost to
         # the rescuer while the machine was too busy to beat): then the job is "lost" here.
-        if state["timed_out"]:
+        if context.timed_out:
             limit = f"stopped: the job ran over its wall-time limit of {settings.job_time_limit:g} s"
             held = stored(lambda: queue.fail(factory, job.id, worker_id, f"{limit} (BENCH_JOB_TIME_LIMIT)"), "fail")
-            return "failed" if held else "lost"
+            return JobStatus.FAILED if held else "lost"
         if stopping():
             held = stored(lambda: queue.release(factory, job.id, worker_id), "release")
-            return "queued" if held else "lost"
+            return JobStatus.QUEUED if held else "lost"
         held = stored(lambda: queue.mark_cancelled(factory, job.id, worker_id), "cancel")
-        return "cancelled" if held else "lost"
+        return JobStatus.CANCELLED if held else "lost"
     except Exception as exc:  # the job fails, the worker lives on
         finished.set()
         log.warning("job %s failed: %s", job.id, exc, extra={"job_id": job.id, "worker_id": worker_id})
         log.debug("%s", traceback.format_exc())
         error = f"{exc.__class__.__name__}: {exc}"
-        return "failed" if stored(lambda: queue.fail(factory, job.id, worker_id, error), "fail") else "lost"
+        held = stored(lambda: queue.fail(factory, job.id, worker_id, error), "fail")
+        return JobStatus.FAILED if held else "lost"
     finally:
         finished.set()
         heart.join()
@@ -130,7 +102,7 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_don
                                          signals=output.signals, sample_rate=output.sample_rate,
                                          engine_version=output.engine_version, artefacts=output.artefacts),
                   "complete")
-    return "succeeded" if done else "lost"
+    return JobStatus.SUCCEEDED if done else "lost"
 
 
 def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> None:
@@ -151,7 +123,7 @@ def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> No
         # An orphan (the supervisor died) stops too, rather than run on unsupervised.
         return stop["flag"] or os.getppid() != parent
 
-    from app.jobs.execute import warm_up
+    from app.jobs.handlers.simulation import warm_up
 
     warm_up()
     try:

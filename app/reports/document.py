@@ -145,7 +145,7 @@ def summary_page(report: ReportInput) -> Figure:
     _table(fig.add_axes((0.54, 0.53, 0.40, 0.15)), metric_rows, [0.4, 0.3, 0.3],
            header=[f"{report.channel} [{report.unit}]", "raw", "in band"])
 
-    scores = exclusive_scores(a.families, 0.02)
+    scores = exclusive_scores(a.families, a.tolerance)
     fam_rows = []
     for fam in a.families:
         first = fam.harmonics[0] if fam.harmonics else None
@@ -160,7 +160,8 @@ def summary_page(report: ReportInput) -> Figure:
     domain = (f"shaft orders (order tracking, speed spread {100 * a.speed_spread:.1f} %)"
               if a.domain == "order" else "frequency")
     method = (f"Demodulation band {band[0]:.0f}-{band[1]:.0f} Hz ({a.band_source}); spectrum against "
-              f"{domain}; line search ±2 %, detection 6 dB above the local median and above the sensor "
+              f"{domain}; line search ±{100 * a.tolerance:g} %, detection {a.threshold_db:g} dB above the local median "
+              f"and above the sensor "
               f"noise floor {a.noise_floor:g} {report.unit} RMS" + ("; cepstral pre-whitening" if a.prewhitened else "")
               + ".")
     fig.text(0.06, 0.27, method, fontsize=7.5, wrap=True)

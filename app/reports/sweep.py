@@ -13,6 +13,7 @@ from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
 from app.reports.document import PDF_METADATA, _table
+from app.store.status import JobStatus
 
 TRUE_FAMILY = {"outer": "BPFO", "inner": "BPFI", "ball": "2xBSF"}
 TRUE_LABEL = {"outer": "outer race", "inner": "inner race", "ball": "ball", "none": "healthy"}
@@ -53,7 +54,7 @@ class MemberOutcome:
     def diagnosis(self) -> str:
         if self.analysis:
             return self.analysis["diagnosis"]["label"]
-        return "not analysed" if self.status == "succeeded" else self.status  # too short, or failed
+        return "not analysed" if self.status == JobStatus.SUCCEEDED else self.status  # too short, or failed
 
     @property
     def correct(self) -> bool:

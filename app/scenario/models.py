@@ -17,7 +17,6 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from app.core.config import get_settings
 from app.scenario.catalog import lookup_bearing
 from app.scenario.channels import (
     BENCH_CHANNELS, DEFAULT_BENCH_OUTPUTS, DEFAULT_OUTPUTS, describe_channel, per_ball_channel,
@@ -31,7 +30,7 @@ class _Model(BaseModel):
     )
 
 
-def _invalid(model: str, errors: list[tuple[tuple, Any, str]]) -> ValidationError:
+def invalid(model: str, errors: list[tuple[tuple, Any, str]]) -> ValidationError:
     """A ValidationError whose entries point at fields: ``(location, input, message)``."""
     details = [
         InitErrorDetails(type=PydanticCustomError("value_error", message), loc=loc, input=value)
@@ -63,7 +62,7 @@ class Body(_Model):
                            f"natural frequency {frequency / 1e3:.3g} kHz of {self.stiffness:g} N/m on "
                            f"{self.mass:g} kg exceeds 100 kHz"))
         if errors:
-            raise _invalid("Body", errors)
+            raise invalid("Body", errors)
         return self
 
 
@@ -139,7 +138,7 @@ class Bearing(_Model):
         try:
             entry = lookup_bearing(designation)
         except KeyError as exc:
-            raise _invalid("Bearing", [(("designation",), designation, exc.args[0])]) from None
+            raise invalid("Bearing", [(("designation",), designation, exc.args[0])]) from None
         geometry = {
             "n_balls": entry.n_balls,
             "ball_diameter": entry.ball_diameter,
@@ -151,14 +150,14 @@ class Bearing(_Model):
     @model_validator(mode="after")
     def _check_geometry(self) -> Bearing:
         if self.ball_diameter >= self.pitch_diameter:
-            raise _invalid(
+            raise invalid(
                 "Bearing",
                 [(("ball_diameter",), self.ball_diameter,
                   f"ball diameter {self.ball_diameter:g} m must be smaller than the pitch "
                   f"diameter {self.pitch_diameter:g} m")],
             )
         if self.n_balls * self.ball_diameter >= math.pi * self.pitch_diameter:
-            raise _invalid(
+            raise invalid(
                 "Bearing",
                 [(("n_balls",), self.n_balls,
                   f"{self.n_balls} balls of {self.ball_diameter:g} m do not fit on a pitch circle "
@@ -323,28 +322,18 @@ class SimulationSettings(_Model):
 
     @model_validator(mode="after")
     def _check_record(self) -> SimulationSettings:
-        settings = get_settings()
         errors = []
         first, end = record_window(self.record_from, self.duration, self.sample_rate)
         if end <= first:
             errors.append((("record_from",), self.record_from,
                            f"record_from {self.record_from:g} s leaves no sample before the end of "
                            f"the simulation (duration {self.duration:g} s at {self.sample_rate:g} Hz)"))
-        elif (self.duration - self.record_from) * self.sample_rate > settings.max_samples_per_channel:
-            n = (self.duration - self.record_from) * self.sample_rate
-            errors.append((("duration",), self.duration,
-                           f"record of {n:.0f} samples per channel exceeds the limit of "
-                           f"{settings.max_samples_per_channel} (duration - record_from) x sample_rate"))
         if self.internal_step is not None and self.internal_step * self.sample_rate * MAX_STEPS_PER_SAMPLE < 1:
             errors.append((("internal_step",), self.internal_step,
                            f"internal_step {self.internal_step:g} s is more than {MAX_STEPS_PER_SAMPLE} "
                            f"steps per output sample at {self.sample_rate:g} Hz"))
-        if self.duration > settings.max_simulated_seconds:
-            errors.append((("duration",), self.duration,
-                           f"duration {self.duration:g} s exceeds the limit of "
-                           f"{settings.max_simulated_seconds:g} s"))
         if errors:
-            raise _invalid("SimulationSettings", errors)
+            raise invalid("SimulationSettings", errors)
         return self
 
 
@@ -386,9 +375,6 @@ class Scenario(_Model):
             self.outputs = list(DEFAULT_OUTPUTS + DEFAULT_BENCH_OUTPUTS)
         errors: list[tuple[tuple, Any, str]] = []
         b = self.bearing
-        if len(self.defects) > get_settings().max_defects:
-            errors.append((("defects",), len(self.defects),
-                           f"{len(self.defects)} defects exceed the limit of {get_settings().max_defects}"))
         for i, defect in enumerate(self.defects):
             if isinstance(defect, BallDefect):
                 limit, what = b.ball_diameter, "the ball diameter"
@@ -411,7 +397,7 @@ class Scenario(_Model):
                     loc = (field, i) if field == "outputs" else ("noise", "channels", i)
                     errors.append((loc, name, problem))
         if errors:
-            raise _invalid("Scenario", errors)
+            raise invalid("Scenario", errors)
         return self
 
     def canonical_json(self) -> str:

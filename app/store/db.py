@@ -9,14 +9,21 @@ a deferred transaction: in WAL mode they neither wait for the writer nor hold it
 
 from __future__ import annotations
 
+import logging
+import time
 from contextlib import contextmanager
+from datetime import UTC, datetime
 from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
+log = logging.getLogger("bench.store")
 BUSY_TIMEOUT_MS = 30_000
+# What a lost or restarting database raises (SQLite's "database is locked" included): worth a retry.
+DATABASE_UNAVAILABLE = (OperationalError, InterfaceError)
 WRITE = {"bench_write": True}  # execution option of a connection that will write
 # Connections kept open: the API's thread pool (40 threads) would otherwise open and close overflow
 # connections by the hundred per second under load (and on SQLite re-run the PRAGMAs each time).
@@ -65,3 +72,23 @@ def transaction(factory: sessionmaker[Session]):
     with factory() as session, session.begin():
         session.connection(execution_options=WRITE)  # before the first statement: BEGIN IMMEDIATE
         yield session
+
+
+def utcnow() -> datetime:
+    """Naive UTC: what the database stores on SQLite and PostgreSQL alike."""
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+def persist(call, what: str, give_up=lambda: False, max_delay: float = 5.0):
+    """``call()``, retried with back-off while the database is unavailable (or until ``give_up()``)."""
+    delay = 0.1
+    while True:
+        try:
+            return call()
+        except DATABASE_UNAVAILABLE as exc:
+            if give_up():
+                raise
+            log.warning("%s: database unavailable (%s); retrying in %.1f s", what,
+                        str(exc).splitlines()[0][:200], delay, extra={"operation": what})
+            time.sleep(delay)
+            delay = min(2 * delay, max_delay)

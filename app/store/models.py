@@ -9,7 +9,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+from app.store.status import DEFAULT_MAX_ATTEMPTS, JobStatus
 
 
 class Base(DeclarativeBase):
@@ -38,7 +38,7 @@ class Job(Base):
     )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
-    status: Mapped[str] = mapped_column(String(16), default="queued")
+    status: Mapped[str] = mapped_column(String(16), default=JobStatus.QUEUED)
     priority: Mapped[int] = mapped_column(Integer, default=0)
     scenario: Mapped[str] = mapped_column(Text)  # canonical JSON
     scenario_hash: Mapped[str] = mapped_column(String(64), index=True)
@@ -47,7 +47,7 @@ class Job(Base):
     idempotency_key: Mapped[str | None] = mapped_column(String(200), nullable=True)
     request_hash: Mapped[str | None] = mapped_column(String(64), nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
-    max_attempts: Mapped[int] = mapped_column(Integer, default=3)
+    max_attempts: Mapped[int] = mapped_column(Integer, default=DEFAULT_MAX_ATTEMPTS)
     progress: Mapped[float] = mapped_column(Float, default=0.0)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     worker_id: Mapped[str | None] = mapped_column(String(200), nullable=True)
@@ -58,8 +58,9 @@ class Job(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     kind: Mapped[str] = mapped_column(String(16), default="simulation", server_default="simulation")
     # simulation: ``scenario`` is the canonical scenario; analysis: it is the AnalysisRequest and
-    # ``input`` the uploaded measurement.
-    input: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    # ``input`` the uploaded measurement.  The blobs (this, signals, artefact content) are deferred:
+    # loaded only where a query asks for them (undefer, or the column selected).
+    input: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)
     report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures
     cached_from: Mapped[str | None] = mapped_column(String(32), nullable=True)  # job whose result was reused
     sweep_id: Mapped[str | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True, index=True)
@@ -70,7 +71,7 @@ class Result(Base):
 
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
     summary: Mapped[str] = mapped_column(Text)  # JSON: provenance, frequencies, metrics, diagnosis
-    signals: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)  # compressed NPZ, float32; None once pruned
+    signals: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)  # compressed NPZ, float32; None once pruned
     sample_rate: Mapped[float] = mapped_column(Float)
     engine_version: Mapped[str] = mapped_column(String(32))
     created_at: Mapped[datetime] = mapped_column(DateTime())
@@ -85,7 +86,7 @@ class Artefact(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
     name: Mapped[str] = mapped_column(String(100))  # report.pdf, ses.png, ...
     media_type: Mapped[str] = mapped_column(String(100))
-    content: Mapped[bytes] = mapped_column(LargeBinary)
+    content: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
     etag: Mapped[str] = mapped_column(String(64))  # SHA-256 of the content
     created_at: Mapped[datetime] = mapped_column(DateTime())
 

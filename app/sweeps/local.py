@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.processes import single_threaded_children
+from app.scenario.limits import ScenarioLimits
 from app.sweeps.dataset import labels, write_dataset
 from app.sweeps.models import SweepRequest, expand
 
@@ -24,13 +25,14 @@ def _simulate(scenario_json: str) -> dict[str, np.ndarray]:
 
 
 def run_sweep(request: SweepRequest, output: str | Path, fmt: str, *, processes: int | None = None,
-              channels: list[str] | None = None, max_members: int = 10_000,
+              max_members: int, channels: list[str] | None = None,
+              limits: ScenarioLimits = ScenarioLimits(),
               progress: Callable[[float], None] | None = None) -> int:
     """Simulate every member on ``processes`` cores (default: all) and write the dataset; returns
     the number of members.  Raises SweepInvalid before anything runs if a member is invalid."""
     from app.engine import ENGINE_VERSION
 
-    members = expand(request, max_members)
+    members = expand(request, max_members, limits)
     first = members[0].scenario
     channels = channels or [c for c in first.outputs if all(c in m.scenario.outputs for m in members)]
     attrs = {"sample_rate": first.simulation.sample_rate, "engine_version": ENGINE_VERSION, "channels": channels,

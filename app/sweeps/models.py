@@ -11,6 +11,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints, ValidationError, model_validator
 
 from app.scenario.errors import field_path
+from app.scenario.limits import ScenarioLimits, check_limits
 from app.scenario.models import Scenario
 from app.sweeps import design
 from app.webhooks import CallbackUrl
@@ -129,9 +130,9 @@ def design_values(request: SweepRequest) -> list[dict]:
     return members
 
 
-def expand(request: SweepRequest, max_members: int) -> list[Member]:
-    """Every member scenario, validated; raises :class:`SweepInvalid` naming each bad combination
-    (and nothing is queued), or ValueError when the sweep is too large."""
+def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = ScenarioLimits()) -> list[Member]:
+    """Every member scenario, validated and within ``limits``; raises :class:`SweepInvalid` naming
+    each bad combination (and nothing is queued), or when the sweep is too large."""
     values = design_values(request)
     total = len(values) * request.repetitions
     if total > max_members:
@@ -146,7 +147,7 @@ def expand(request: SweepRequest, max_members: int) -> list[Member]:
                     design.set_path(document, path, value)
                 document.setdefault("simulation", {})
                 document["simulation"]["seed"] = design.member_seed(request.design.seed, index, repetition)
-                scenario = Scenario.model_validate(document)
+                scenario = check_limits(Scenario.model_validate(document), limits)
             except ValueError as exc:  # a path the base cannot take, or the scenario's own checks
                 combination = ", ".join(f"{k}={v!r}" for k, v in point.items())
                 if isinstance(exc, ValidationError):

@@ -3,31 +3,32 @@ transaction), follow it, cancel it, list its members, and read stored jobs as da
 
 from __future__ import annotations
 
-import io
 import json
 import uuid
 from dataclasses import dataclass
 
 import numpy as np
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
+from app import signals
 from app.jobs import queue
+from app.scenario.limits import ScenarioLimits
 from app.scenario.models import Scenario
-from app.store.db import transaction
+from app.store.db import transaction, utcnow
 from app.store.models import Job, Result, Sweep, SweepMember
+from app.store.status import FINISHED, JobStatus
 from app.sweeps.dataset import DatasetError, labels
 from app.sweeps.models import SweepRequest, expand
 
-FINISHED = ("succeeded", "failed", "cancelled")
-
 
 def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: str | None, max_members: int,
+           limits: ScenarioLimits,
            max_attempts: int) -> Sweep:
     """Expand and validate ``request``, then queue every member; raises SweepInvalid (nothing queued)."""
-    members = expand(request, max_members)
-    now = queue.utcnow()
+    members = expand(request, max_members, limits)
+    now = utcnow()
     sweep = Sweep(id=uuid.uuid4().hex, name=request.name, request=request.model_dump_json(), owner_id=owner_id,
                   members=len(members), created_at=now)
     with transaction(factory) as session:
@@ -55,10 +56,11 @@ class SweepStatus:
         """running until every member has finished; then succeeded, failed (any member failed) or
         cancelled (any cancelled, none failed)."""
         if sum(self.counts.get(s, 0) for s in FINISHED) < self.sweep.members:
-            return "queued" if self.counts.get("queued", 0) == self.sweep.members else "running"
-        if self.counts.get("failed"):
-            return "failed"
-        return "cancelled" if self.counts.get("cancelled") else "succeeded"
+            everyone_waits = self.counts.get(JobStatus.QUEUED, 0) == self.sweep.members
+            return JobStatus.QUEUED if everyone_waits else JobStatus.RUNNING
+        if self.counts.get(JobStatus.FAILED):
+            return JobStatus.FAILED
+        return JobStatus.CANCELLED if self.counts.get(JobStatus.CANCELLED) else JobStatus.SUCCEEDED
 
 
 def get(factory: sessionmaker[Session], sweep_id: str) -> SweepStatus:
@@ -77,10 +79,7 @@ def cancel(factory: sessionmaker[Session], sweep_id: str) -> None:
     """Cancel every queued member at once and ask the workers of running ones to stop."""
     get(factory, sweep_id)  # NotFound
     with transaction(factory) as session:
-        session.execute(update(Job).where(Job.sweep_id == sweep_id, Job.status == "queued")
-                        .values(status="cancelled", finished_at=queue.utcnow()))
-        session.execute(update(Job).where(Job.sweep_id == sweep_id, Job.status == "running")
-                        .values(cancel_requested=True))
+        queue.cancel_where(session, Job.sweep_id == sweep_id)
 
 
 def members(factory: sessionmaker[Session], sweep_id: str, status: str | None = None) -> list[tuple[SweepMember, Job]]:
@@ -136,26 +135,23 @@ def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]
 def stored_rows(factory, entries: list[tuple], channels: list[str] | None):
     """(channels, attrs, generator of rows) for stored jobs: ``entries`` are (job, member, repetition,
     values); each member's signals are read from the database only when its row is written."""
-    def result(job_id: str) -> Result:
+    def signals_of(job_id: str) -> dict[str, np.ndarray]:
         with factory() as session:
-            return session.get(Result, job_id)
-
-    def signals(job_id: str) -> dict[str, np.ndarray]:
-        blob = result(job_id).signals
+            blob = session.scalar(select(Result.signals).where(Result.job_id == job_id))
         if blob is None:
             raise DatasetError(f"the signals of job {job_id} were pruned by the retention policy")
-        with np.load(io.BytesIO(blob), allow_pickle=False) as stored:
-            return {k: stored[k] for k in stored.files if k not in ("scenario", "metadata")}
+        return signals.read(blob).channels
 
     outputs = [json.loads(job.scenario)["outputs"] for job, *_ in entries]
     if channels is None:  # the channels every member has, in the first member's order
         channels = [c for c in outputs[0] if all(c in o for o in outputs)]
-    first = result(entries[0][0].id)
+    with factory() as session:
+        first = session.get(Result, entries[0][0].id)
     attrs = {"sample_rate": first.sample_rate, "engine_version": first.engine_version, "channels": channels,
              "members": len(entries)}
 
     def rows():
         for job, member, repetition, values in entries:
-            yield labels(json.loads(job.scenario), job.id, member, repetition, values), signals(job.id)
+            yield labels(json.loads(job.scenario), job.id, member, repetition, values), signals_of(job.id)
 
     return channels, attrs, rows()

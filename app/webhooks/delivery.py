@@ -19,20 +19,21 @@ import httpx
 from sqlalchemy import and_, exists, not_, or_, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.jobs.queue import utcnow
-from app.store.db import transaction
+from app.store.db import DATABASE_UNAVAILABLE, make_engine, session_factory, transaction, utcnow
 from app.store.models import Callback, Job
+from app.store.status import FINISHED, UNFINISHED
+from app.sweeps import service
+from app.views import JobView, SweepView
 from app.webhooks.signing import sign
 
 log = logging.getLogger("bench.webhooks")
 MAX_ATTEMPTS = 12
 LEASE = timedelta(seconds=60)
-FINISHED = ("succeeded", "failed", "cancelled")
 
 
 def _due(now):
     job_done = exists().where(Job.id == Callback.subject_id, Job.status.in_(FINISHED))
-    sweep_unfinished = exists().where(Job.sweep_id == Callback.subject_id, Job.status.in_(("queued", "running")))
+    sweep_unfinished = exists().where(Job.sweep_id == Callback.subject_id, Job.status.in_(UNFINISHED))
     return and_(Callback.delivered_at.is_(None), Callback.gave_up_at.is_(None),
                 or_(Callback.next_attempt_at.is_(None), Callback.next_attempt_at <= now),
                 or_(Callback.lease_until.is_(None), Callback.lease_until < now),
@@ -46,9 +47,6 @@ def _claim(factory, callback_id: str, now) -> bool:
 
 
 def _payload(factory, callback: Callback) -> dict:
-    from app.api.schemas import JobView, SweepView
-    from app.sweeps import service
-
     if callback.kind == "job":
         with factory() as session:
             data = JobView.of(session.get(Job, callback.subject_id)).model_dump(mode="json")
@@ -95,9 +93,6 @@ def deliver_due(factory: sessionmaker[Session], client: httpx.Client, secret: st
 
 def sender_loop(database_url: str, secret: str, retry_seconds: float, stopping, interval: float = 0.5) -> None:
     """Deliver due callbacks until ``stopping()``; database outages are waited out."""
-    from app.jobs.worker import DATABASE_UNAVAILABLE
-    from app.store.db import make_engine, session_factory
-
     factory = session_factory(make_engine(database_url))
     with httpx.Client(timeout=10, follow_redirects=False) as client:
         while not stopping():

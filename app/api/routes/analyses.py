@@ -7,9 +7,8 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import Caller, get_caller, get_factory
+from app.api.deps import Caller, Factory, get_caller, get_factory
 from app.api.problems import Problem, documented
-from app.api.routes.jobs import Factory
 from app.api.schemas import JobView
 from app.core.config import get_settings
 from app.jobs import queue

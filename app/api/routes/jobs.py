@@ -10,18 +10,21 @@ import numpy as np
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import func, select
-from sqlalchemy.orm import Session, sessionmaker
 
-from app.api.deps import Caller, get_caller, get_factory, read_json_body, refuse_callback_without_secret
-from app.api.problems import Problem, documented, validated
+from app.api.deps import (
+    Caller, Factory, JobFilter, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
+)
+from app.api.problems import Problem, checked, documented, validated
 from app.api.schemas import JobPage, JobRequest, JobView
+from app import signals
 from app.core.config import get_settings
 from app.jobs import queue
+from app.scenario.limits import ScenarioLimits, check_limits
 from app.scenario.models import Scenario
 from app.store.models import Artefact, Job, Result
+from app.store.status import UNFINISHED, JobStatus
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=documented(401, 503))
-Factory = sessionmaker[Session]
 
 
 def _job(factory: Factory, job_id: str) -> Job:
@@ -41,6 +44,7 @@ async def submit_job(request: Request, response: Response, factory: Factory = De
     payload = validated(JobRequest, raw)
     refuse_callback_without_secret(payload.callback_url, settings)
     scenario = validated(Scenario, payload.scenario, ("scenario",))
+    checked(check_limits, scenario, ScenarioLimits.of(settings), prefix=("scenario",))
     # The database calls block (SQLite's lock may be held): off the event loop.
     job = await run_in_threadpool(_submit, factory, caller, scenario, payload, idempotency_key, settings)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
@@ -53,7 +57,7 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
     if not replay:  # a retried submission is answered even at the limit
         with factory() as session:
             queued = session.scalar(select(func.count()).select_from(Job).where(
-                Job.owner_id == caller.id, Job.status.in_(("queued", "running"))))
+                Job.owner_id == caller.id, Job.status.in_(UNFINISHED)))
         if queued >= settings.max_queued_per_key:
             raise Problem(429, f"{queued} jobs of this key are queued or running (limit "
                                f"{settings.max_queued_per_key})", headers={"Retry-After": "10"})
@@ -74,34 +78,6 @@ def get_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller
 
 def _cursor(job: Job) -> str:
     return base64.urlsafe_b64encode(f"{job.created_at.isoformat()}|{job.id}".encode()).decode()
-
-
-class JobFilter:
-    """The filters of a job listing (and of a dataset of jobs), as query parameters."""
-
-    def __init__(self, tag: str | None = None,
-                 defect: str | None = Query(None, pattern="^(outer|inner|ball|none)$",
-                                            description="defect location, or none for healthy bearings"),
-                 bearing: str | None = Query(None, max_length=50, description="catalog designation")):
-        self.tag, self.defect, self.bearing = tag, defect, bearing
-
-    def apply(self, query):
-        # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
-        if self.defect == "none":
-            query = query.where(Job.scenario.contains('"defects":[]'))
-        elif self.defect:
-            query = query.where(Job.scenario.contains(f'"location":"{self.defect}"'))
-        if self.bearing:
-            from app.scenario.catalog import lookup_bearing
-
-            try:
-                designation = lookup_bearing(self.bearing).designation
-            except KeyError as exc:
-                raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
-            query = query.where(Job.scenario.contains(f'"designation":"{designation}"'))
-        if self.tag:
-            query = query.where(Job.tags.contains(json.dumps(self.tag), autoescape=True))
-        return query
 
 
 @router.get("", response_model=JobPage, summary="A page of jobs, newest first", responses=documented(422))
@@ -138,9 +114,9 @@ def cancel_job(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
 
 def _result(factory: Factory, job_id: str) -> Result:
     job = _job(factory, job_id)
-    if job.status != "succeeded":
+    if job.status != JobStatus.SUCCEEDED:
         raise Problem(409, f"job {job_id} is {job.status}; results exist once it has succeeded")
-    with factory() as session:
+    with factory() as session:  # without the signals (deferred): /result reads the summary only
         return session.get(Result, job_id)
 
 
@@ -163,19 +139,21 @@ def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
                        **documented(404, 409, 410, 422)})
 def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                 format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
-    result = _unpruned(_result(factory, job_id))
-    with np.load(io.BytesIO(result.signals), allow_pickle=False) as stored:
-        available = [k for k in stored.files if k not in ("scenario", "metadata")]
-        wanted = available if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
-        missing = [c for c in wanted if c not in available]
-        if missing:
-            raise Problem(422, f"channels: unknown {', '.join(missing)}; available: {', '.join(available)}",
-                          [{"field": "channels", "message": f"unknown {', '.join(missing)}"}])
-        data = {c: stored[c] for c in wanted}
-        extras = {k: stored[k] for k in ("scenario", "metadata")}
+    _unpruned(_result(factory, job_id))
+    with factory() as session:
+        blob = session.scalar(select(Result.signals).where(Result.job_id == job_id))
+    wanted = None if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
+    try:
+        stored = signals.read(blob, wanted)
+    except KeyError as exc:
+        available = ", ".join(signals.channel_names(blob))
+        raise Problem(422, f"channels: unknown {exc.args[0]}; available: {available}",
+                      [{"field": "channels", "message": f"unknown {exc.args[0]}"}]) from None
+    data = stored.channels
+    extras = {"scenario": stored.scenario_text, "metadata": stored.metadata_text}
     buffer = io.BytesIO()
     if format == "npz":
-        np.savez_compressed(buffer, **data, **extras)
+        signals.write_npz(buffer, data, stored.scenario_text, stored.metadata_text)
         media = "application/octet-stream"
     elif format == "csv":
         np.savetxt(buffer, np.column_stack(list(data.values())), delimiter=",", header=",".join(data), comments="",
@@ -201,14 +179,15 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
 
 def _artefact(factory: Factory, job_id: str, name: str, if_none_match: str | None) -> Response:
     _unpruned(_result(factory, job_id))
-    with factory() as session:
+    with factory() as session:  # the content (deferred) is read only when it is sent
         artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == name))
-    if artefact is None:
-        raise Problem(404, f"job {job_id} has no {name}")
-    etag = f'"{artefact.etag}"'
-    if if_none_match and etag in [t.strip() for t in if_none_match.split(",")]:
-        return Response(status_code=304, headers={"ETag": etag})
-    return Response(artefact.content, media_type=artefact.media_type,
+        if artefact is None:
+            raise Problem(404, f"job {job_id} has no {name}")
+        etag = f'"{artefact.etag}"'
+        if if_none_match and etag in [t.strip() for t in if_none_match.split(",")]:
+            return Response(status_code=304, headers={"ETag": etag})
+        content = artefact.content
+    return Response(content, media_type=artefact.media_type,
                     headers={"ETag": etag, "Cache-Control": "private, max-age=3600"})
 
 

@@ -9,7 +9,7 @@ from app.api.problems import documented
 from app.api.schemas import WorkerView
 from app.core.config import get_settings
 from app.jobs import metrics, registry
-from app.jobs.queue import utcnow
+from app.store.db import utcnow
 
 router = APIRouter()
 PROMETHEUS_TEXT = "text/plain; version=0.0.4; charset=utf-8"

@@ -13,12 +13,15 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 from starlette.background import BackgroundTask
 
-from app.api.deps import Caller, get_caller, get_factory, read_json_body, refuse_callback_without_secret
+from app.api.deps import (
+    Caller, Factory, JobFilter, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
+)
 from app.api.problems import Problem, documented, validated
-from app.api.routes.jobs import Factory, JobFilter
 from app.api.schemas import JobView, SweepMemberView, SweepView
 from app.core.config import get_settings
 from app.jobs import queue
+from app.scenario.limits import ScenarioLimits
+from app.store.status import UNFINISHED, JobStatus
 from app.sweeps import service
 from app.sweeps.dataset import DatasetError, write_dataset
 from app.sweeps.models import SweepInvalid, SweepRequest
@@ -45,7 +48,8 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
     refuse_callback_without_secret(sweep_request.callback_url, settings)
     try:
         sweep = await run_in_threadpool(service.create, factory, sweep_request, owner_id=caller.id,
-                                        max_members=settings.max_sweep_members, max_attempts=settings.max_attempts)
+                                        max_members=settings.max_sweep_members, limits=ScenarioLimits.of(settings),
+                                        max_attempts=settings.max_attempts)
     except SweepInvalid as exc:
         raise Problem(422, f"the sweep was not queued: {exc}", exc.errors) from None
     return SweepView.of(service.get(factory, sweep.id))
@@ -105,12 +109,12 @@ def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller
                   format: str = Query("h5", pattern="^(h5|npz)$"), channels: str | None = None,
                   partial: bool = Query(False, description="export the succeeded members of an unfinished sweep")):
     status = _status(factory, sweep_id)
-    unfinished = status.counts.get("queued", 0) + status.counts.get("running", 0)
+    unfinished = status.counts.get(JobStatus.QUEUED, 0) + status.counts.get(JobStatus.RUNNING, 0)
     if unfinished and not partial:
         raise Problem(409, f"{unfinished} of {status.sweep.members} members have not finished; wait, or ask for "
                            f"partial=true")
     entries = [(job, m.member, m.repetition, json.loads(m.values))
-               for m, job in service.members(factory, sweep_id, "succeeded")]
+               for m, job in service.members(factory, sweep_id, JobStatus.SUCCEEDED)]
     if not entries:
         raise Problem(409, f"sweep {sweep_id} has no succeeded member yet")
     attrs = {"sweep_id": sweep_id, "sweep": status.sweep.request}
@@ -123,7 +127,7 @@ def sweep_report(sweep_id: str, factory: Factory = Depends(get_factory), caller:
     from app.reports.sweep import write_sweep_pdf
 
     status = _status(factory, sweep_id)
-    if status.status in ("queued", "running"):
+    if status.status in UNFINISHED:
         raise Problem(409, f"sweep {sweep_id} is {status.status}; its report exists once every member has finished")
     details, log_paths = service.report_details(status)
     fd, path = tempfile.mkstemp(prefix="bench-sweep-report-", suffix=".pdf")
@@ -146,7 +150,7 @@ def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depen
     from app.store.models import Job
 
     limit = get_settings().max_sweep_members
-    query = filters.apply(select(Job).where(Job.status == "succeeded", Job.kind == "simulation")
+    query = filters.apply(select(Job).where(Job.status == JobStatus.SUCCEEDED, Job.kind == "simulation")
                           .order_by(Job.created_at, Job.id))
     with factory() as session:
         jobs = list(session.scalars(query.limit(limit + 1)))

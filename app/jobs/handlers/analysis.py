@@ -1,0 +1,66 @@
+"""Analysis jobs: a measured signal, uploaded, analysed as a simulation's is, with its report."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app import signals
+from app.jobs.handlers.context import JobContext
+from app.jobs.handlers.rendering import render_artefacts
+from app.jobs.measured import AnalysisRequest, analyse_upload, stored_reference
+from app.jobs.output import JobOutput
+
+
+def run(job, context: JobContext) -> JobOutput:
+    """The job's upload (``job.input``) analysed with its parameters (``job.scenario``)."""
+    request = AnalysisRequest.model_validate_json(job.scenario)
+    reference = stored_reference(context.factory, request.compare_with) if request.compare_with else None
+    return run_analysis(job.input, request, reference, context.checkpoint)
+
+
+def reference_analysis(stored: bytes, summary: dict):
+    """The analysis of a stored simulation (its signals file and summary), for the comparison page."""
+    from app.analysis import analyze
+
+    channel = summary["analysis"]["channel"]
+    run = signals.read(stored, ["time", channel])
+    x, t = run.channels[channel], run.channels["time"]
+    b = run.scenario["bearing"]
+    return analyze(x.astype(float), 1 / (t[1] - t[0]), n_balls=b["n_balls"], ball_diameter=b["ball_diameter"],
+                   pitch_diameter=b["pitch_diameter"], contact_angle_deg=b["contact_angle_deg"],
+                   speed_hz=summary["analysis"]["speed_hz"])
+
+
+def run_analysis(content: bytes, request: AnalysisRequest, reference=None, checkpoint=lambda progress=None: None):
+    """The JobOutput of a measured signal.  ``reference`` is (signals file, summary, label) of the
+    simulation to compare with; ``checkpoint(progress)`` records progress and may stop the job."""
+    from app.reports import ReportInput
+
+    checkpoint(0.05)
+    signal, analysis, entry = analyse_upload(content, request, checkpoint)
+    checkpoint(0.5)
+    time = np.arange(signal.x.size) / signal.fs
+    summary = {"provenance": {"kind": "measured", "request": request.model_dump(), "samples": int(signal.x.size),
+                              "sample_rate": signal.fs, "channel": signal.channel},
+               "characteristic_frequencies": analysis.frequencies.as_dict(),
+               "analysis": {"channel": signal.channel, **analysis.summary()}}
+    artefacts = []
+    if request.report:
+        details = {"bearing": f"{entry.designation} ({entry.description})",
+                   "speed": f"{analysis.speed_hz:.3f} Hz", "samples": f"{signal.x.size} at {signal.fs:g} Hz"}
+        compared = None
+        if reference is not None:
+            stored, reference_summary, label = reference
+            compared = (reference_analysis(stored, reference_summary), label)
+            details["compared with"] = label
+            checkpoint(0.6)
+        report = ReportInput(title=f"Measured signal: {request.name or signal.channel}", time=time, signal=signal.x,
+                             channel=signal.channel, unit=request.unit, analysis=analysis, omega=signal.omega,
+                             details=details, reference=compared)
+        artefacts = render_artefacts(report, checkpoint)
+    channels = {"time": time, signal.channel: signal.x}
+    if signal.omega is not None:
+        channels["omega"] = signal.omega
+    return JobOutput(summary=summary, signals=signals.pack(channels, {"measured": request.model_dump()},
+                                                           {"kind": "measured"}),
+                     sample_rate=signal.fs, engine_version="measured", artefacts=artefacts)

@@ -1,0 +1,41 @@
+"""What a running job sees of its worker: progress to report, and whether to stop."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.jobs.output import JobStopped
+
+
+@dataclass
+class JobContext:
+    """Progress and stopping for one job.
+
+    ``stop_requested()`` is true once the job was cancelled or lost (the heartbeat says so) or its
+    worker is shutting down; ``time_limit`` (s of wall time from ``started``) ends it too.  A
+    handler calls :meth:`checkpoint` between its stages, and a long computation's own callback
+    (the simulation's progress callback, the analysis' ``checkpoint`` argument) calls it within.
+    """
+
+    factory: sessionmaker[Session]
+    stop_requested: Callable[[], bool]
+    time_limit: float
+    started: float = field(default_factory=time.monotonic)
+    progress: float = 0.0
+    timed_out: bool = False
+
+    def should_stop(self) -> bool:
+        if time.monotonic() - self.started > self.time_limit:
+            self.timed_out = True
+        return self.timed_out or self.stop_requested()
+
+    def checkpoint(self, progress: float | None = None) -> None:
+        """Record ``progress`` (0-1) if given; raise JobStopped if the job must stop."""
+        if progress is not None:
+            self.progress = min(1.0, max(self.progress, progress))
+        if self.should_stop():
+            raise JobStopped

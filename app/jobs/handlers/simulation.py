@@ -1,0 +1,72 @@
+"""Simulation jobs: simulate the scenario, analyse the best vibration channel, render the report."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+
+from app import signals
+from app.jobs.handlers.context import JobContext
+from app.jobs.handlers.rendering import render_artefacts
+from app.jobs.output import JobOutput, JobStopped
+
+# Channels the analysis prefers, in order (the housing accelerometer first).
+ANALYSIS_CHANNELS = ("acc_sensor", "acc_pedestal_y", "acc_y", "acc_x")
+SIMULATION_SHARE = 0.9  # of a job's progress; the rest is analysis and report
+
+
+def run(job, context: JobContext) -> JobOutput:
+    """The job's scenario simulated (its ``report`` flag says whether to render)."""
+    def progress(fraction: float) -> bool | None:
+        context.progress = SIMULATION_SHARE * fraction
+        return False if context.should_stop() else None
+
+    return run_scenario(json.loads(job.scenario), progress, report=job.report, checkpoint=context.checkpoint)
+
+
+def run_scenario(scenario: dict, progress: Callable[[float], bool | None], report: bool = True,
+                 checkpoint: Callable[[], None] = lambda: None) -> JobOutput:
+    """Simulate (``progress`` may stop it), analyse the best vibration channel, and render the
+    report and figures if ``report`` (they are most of a job's time: sweeps for datasets skip them).
+
+    Raises JobStopped when ``progress`` stopped the simulation or ``checkpoint`` raised it, and the
+    engine's other errors for the worker to record.
+    """
+    from app.analysis import AnalysisError, analyze_result
+    from app.engine import SimulationCancelled, simulate
+    from app.engine.frequencies import fault_frequencies
+    from app.reports import report_for_simulation
+
+    try:
+        result = simulate(scenario, progress=progress)
+    except SimulationCancelled:
+        raise JobStopped from None
+    b = result.scenario["bearing"]
+    summary = {"provenance": result.info(),
+               "characteristic_frequencies": fault_frequencies(
+                   b["n_balls"], b["ball_diameter"], b["pitch_diameter"],
+                   result.scenario["operation"]["speed_hz"], b["contact_angle_deg"]).as_dict()}
+    artefacts = []
+    channel = next((c for c in ANALYSIS_CHANNELS if c in result.channels), None)
+    if channel is not None:
+        try:
+            analysis = analyze_result(result, channel, checkpoint=checkpoint)
+        except AnalysisError as exc:
+            summary["analysis_error"] = str(exc)
+        else:
+            summary["analysis"] = {"channel": channel, **analysis.summary()}
+        if report and "analysis" in summary:
+            checkpoint()
+            artefacts = render_artefacts(report_for_simulation(result, channel, analysis=analysis), checkpoint)
+    return JobOutput(summary=summary, signals=signals.pack(result.channels, result.scenario, result.info()),
+                     sample_rate=result.sample_rate, engine_version=result.engine_version, artefacts=artefacts)
+
+
+WARM_UP = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.02, "sample_rate": 10000},
+           "outputs": ["acc_x"]}
+
+
+def warm_up() -> None:
+    """Load the compiled kernels and the analysis code before a worker's first claim: the first
+    job of a fresh process would otherwise pay about 1.4 s for them (measured, 2 s members)."""
+    run_scenario(WARM_UP, lambda fraction: None, report=False)

@@ -1,0 +1,53 @@
+"""Request handling in process (FastAPI's TestClient, a real SQLite file, no workers): status
+codes, problem documents, limits and links, without starting a server."""
+
+from app.core.config import get_settings
+
+CASE_A = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
+          "simulation": {"duration": 0.5, "sample_rate": 20000}}
+
+
+def test_a_job_is_queued_with_its_links_and_can_be_cancelled(api):
+    submitted = api.post("/v1/jobs", json={"scenario": CASE_A, "tags": ["inproc"]})
+    assert submitted.status_code == 202, submitted.text
+    job = submitted.json()
+    assert job["status"] == "queued" and submitted.headers["location"] == f"/v1/jobs/{job['id']}"
+    assert set(job["links"]) == {"self", "cancel"}  # no result links before it has succeeded
+    early = api.get(f"/v1/jobs/{job['id']}/result")
+    assert early.status_code == 409 and early.headers["content-type"] == "application/problem+json"
+    assert [j["id"] for j in api.get("/v1/jobs", params={"tag": "inproc"}).json()["jobs"]] == [job["id"]]
+    assert api.post(f"/v1/jobs/{job['id']}/cancel").json()["status"] == "cancelled"
+    assert api.get("/v1/jobs", params={"status": "queued"}).json()["jobs"] == []
+
+
+def test_an_invalid_scenario_names_its_field_and_queues_nothing(api):
+    refused = api.post("/v1/jobs", json={"scenario": {"defects": [{"location": "outer", "width": 0.05}]}})
+    assert refused.status_code == 422
+    problem = refused.json()
+    assert [e["field"] for e in problem["errors"]] == ["scenario.defects[0].width"]
+    assert api.get("/v1/jobs").json()["jobs"] == []
+
+
+def test_the_server_s_limits_are_its_own_not_the_scenario_s(api, monkeypatch):
+    long = {**CASE_A, "simulation": {"duration": 30, "sample_rate": 50000}}
+    refused = api.post("/v1/jobs", json={"scenario": long})
+    assert refused.status_code == 422
+    assert [e["field"] for e in refused.json()["errors"]] == ["scenario.simulation.duration"]
+    assert "this server's limit of 1000000" in refused.json()["detail"]
+    monkeypatch.setenv("BENCH_MAX_SAMPLES_PER_CHANNEL", "2000000")
+    get_settings.cache_clear()
+    try:
+        assert api.post("/v1/jobs", json={"scenario": long}).status_code == 202
+    finally:
+        monkeypatch.delenv("BENCH_MAX_SAMPLES_PER_CHANNEL")
+        get_settings.cache_clear()
+
+
+def test_a_sweep_member_over_the_server_s_limit_refuses_the_whole_sweep(api):
+    sweep = {"name": "too long", "base": CASE_A,
+             "parameters": [{"path": "simulation.duration", "values": [0.5, 70.0]}]}
+    refused = api.post("/v1/sweeps", json=sweep)
+    assert refused.status_code == 422
+    assert "members[1]" in refused.json()["errors"][0]["field"]
+    assert "this server's limit" in refused.json()["errors"][0]["message"]
+    assert api.get("/v1/jobs").json()["jobs"] == []
