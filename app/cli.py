@@ -205,6 +205,7 @@ def _database_url(args) -> str:
 
 
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
+LOOPBACK_NAMES = ["localhost", "127.0.0.1", "::1"]  # the Host headers a loopback server answers
 
 
 def cmd_serve(args: argparse.Namespace) -> None:
@@ -239,7 +240,8 @@ def cmd_serve(args: argparse.Namespace) -> None:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     try:
-        uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False), host=args.host, port=args.port,
+        hosts = settings.allowed_hosts or (LOOPBACK_NAMES if args.host in LOOPBACK else None)
+        uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False, allowed_hosts=hosts), host=args.host, port=args.port,
                     log_level="warning", access_log=False)  # the app logs each request itself
     finally:
         if workers is not None:
@@ -337,17 +339,51 @@ def cmd_prune(args: argparse.Namespace) -> None:
           f"{report.cutoff.isoformat(timespec='seconds')}Z ({report.bytes / 1e6:.1f} MB)", file=sys.stderr)
 
 
+def _team(value: str) -> str:
+    import re
+
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", value):
+        raise argparse.ArgumentTypeError(f"{value!r}: a team name is 1-100 letters, digits, '_', '.' or '-'")
+    return value
+
+
 def cmd_keys(args: argparse.Namespace) -> None:
-    from app.auth.keys import create_key
-    from app.store.db import make_engine, session_factory
+    from datetime import datetime, timedelta
+
+    from app.auth.keys import create_key, list_keys, revoke_keys
+    from app.store.db import make_engine, session_factory, utcnow
     from app.store.migrate import upgrade
 
     url = _database_url(args)
     upgrade(url)
-    key, secret = create_key(session_factory(make_engine(url)), args.name, args.admin)
-    print(secret)
-    print(f"key {key.id} for {args.name!r}{' (admin)' if args.admin else ''}: keep the secret above, "
-          f"it is not stored", file=sys.stderr)
+    factory = session_factory(make_engine(url))
+    if args.keys_command == "create":
+        expires = None
+        if args.expires:
+            try:
+                expires = utcnow() + timedelta(days=float(args.expires[:-1])) if args.expires.endswith("d") \
+                    else datetime.fromisoformat(args.expires.removesuffix("Z"))
+            except ValueError:
+                raise CliError(f"--expires {args.expires!r}: give a number of days (30d) or a UTC date "
+                               f"(2027-06-30 or 2027-06-30T12:00)") from None
+        key, secret = create_key(factory, args.name, args.admin, args.team, expires)
+        print(secret)
+        until = f", expires {key.expires_at.isoformat(timespec='minutes')}Z" if key.expires_at else ""
+        print(f"key {key.id} for {args.name!r} in team {key.team!r}{' (admin)' if args.admin else ''}{until}: "
+              f"keep the secret above, it is not stored", file=sys.stderr)
+    elif args.keys_command == "list":
+        now = utcnow()
+        print(f"{'id':32}  {'name':20}  {'team':12}  admin  state")
+        for key in list_keys(factory):
+            state = ("revoked " + key.revoked_at.isoformat(timespec="minutes") + "Z" if key.revoked_at else
+                     "expired" if key.expires_at and key.expires_at <= now else
+                     "valid" + (f" until {key.expires_at.isoformat(timespec='minutes')}Z" if key.expires_at else ""))
+            print(f"{key.id:32}  {key.name[:20]:20}  {key.team[:12]:12}  {'yes' if key.admin else 'no':5}  {state}")
+    else:
+        n = revoke_keys(factory, args.name)
+        if not n:
+            raise CliError(f"no valid key named {args.name!r} (or with that id)")
+        print(f"revoked {n} key{'s' if n > 1 else ''} {args.name!r}", file=sys.stderr)
 
 
 def cmd_submit(args: argparse.Namespace) -> None:
@@ -473,9 +509,16 @@ def build_parser() -> argparse.ArgumentParser:
     keys = p.add_subparsers(dest="keys_command", required=True)
     k = keys.add_parser("create", help="create a key; prints its secret once")
     k.add_argument("name")
-    k.add_argument("--admin", action="store_true", help="may cancel any job")
-    k.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
-    k.set_defaults(func=cmd_keys)
+    k.add_argument("--team", default="default", type=_team, help="the team whose jobs, sweeps and datasets the key sees "
+                                                     "(default: default)")
+    k.add_argument("--admin", action="store_true", help="sees and may cancel everything, every team")
+    k.add_argument("--expires", help="in days (30d) or at a UTC date (2027-06-30); default: until revoked")
+    k = keys.add_parser("list", help="every key: id, name, team, admin, valid / expired / revoked")
+    k = keys.add_parser("revoke", help="revoke the keys of a name (or one key by its id)")
+    k.add_argument("name")
+    for command in keys.choices.values():
+        command.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
+        command.set_defaults(func=cmd_keys)
 
     p = sub.add_parser("sweep", help="run a parameter sweep on this machine into one dataset file")
     p.add_argument("sweep", help="sweep JSON file (the body of POST /v1/sweeps), or - for standard input")

@@ -67,24 +67,80 @@ class SignalsFile:
         return list(self.channels)
 
 
-def read(source: bytes | str | Path, channels: list[str] | None = None) -> SignalsFile:
+class SignalsFileError(ValueError):
+    """A file that is not a signals file, or one larger than the reader allows; the message says why."""
+
+
+def _members(archive: zipfile.ZipFile, max_bytes: int | None) -> dict[str, zipfile.ZipInfo]:
+    """The ``.npy`` entries by name, their declared sizes checked against ``max_bytes`` in total
+    before anything is decompressed (a zip's entries cannot decompress beyond their declared size:
+    zipfile stops there)."""
+    members = {}
+    for info in archive.infolist():
+        if not info.filename.endswith(".npy") or info.is_dir():
+            raise SignalsFileError(f"unexpected entry {info.filename[:100]!r}: a signals file holds .npy arrays only")
+        members[info.filename[:-4]] = info
+    declared = sum(info.file_size for info in members.values())
+    if max_bytes is not None and declared > max_bytes:
+        raise SignalsFileError(f"the arrays would take {declared} bytes uncompressed; the limit is {max_bytes}")
+    return members
+
+
+def _array(archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
+    """One entry, its header checked against the entry's declared size before the data is read."""
+    with archive.open(info) as entry:
+        version = np.lib.format.read_magic(entry)
+        if version not in ((1, 0), (2, 0)):
+            raise SignalsFileError(f"{info.filename}: NPY format version {version} is not read here")
+        header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, fortran, dtype = header(entry)
+        if dtype.hasobject:
+            raise SignalsFileError(f"{info.filename}: object arrays are not signals")
+        size = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if size > info.file_size:  # the header claims more data than the entry holds
+            raise SignalsFileError(f"{info.filename}: its header declares {size} bytes, the entry holds "
+                                   f"{info.file_size}")
+        data = bytearray(size)  # writable, as np.load's arrays are
+        got = entry.readinto(data)
+        if got != size:
+            raise SignalsFileError(f"{info.filename}: truncated ({got} of {size} bytes)")
+    return np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")
+
+
+def read(source: bytes | str | Path, channels: list[str] | None = None, max_bytes: int | None = None) -> SignalsFile:
     """Read a signals file (its bytes or a path); ``channels`` selects some (default: all).
 
-    Raises KeyError naming a requested channel the file does not hold.
+    ``max_bytes`` bounds what the arrays may take uncompressed, checked from the archive's
+    directory and each array's header before any data is decompressed: an upload is refused
+    before it costs memory.
+
+    Raises KeyError naming a requested channel the file does not hold, SignalsFileError for a file
+    that is not a signals file (not a zip, an entry that is not an array, a lying header) or
+    larger than ``max_bytes``.
     """
-    with np.load(io.BytesIO(source) if isinstance(source, bytes) else source, allow_pickle=False) as npz:
-        available = [k for k in npz.files if k not in RESERVED]
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(source) if isinstance(source, bytes) else source)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise SignalsFileError(f"not an NPZ (zip) file: {exc}") from None
+    with archive:
+        members = _members(archive, max_bytes)
+        available = [k for k in members if k not in RESERVED]
         wanted = available if channels is None else list(channels)
         missing = [c for c in wanted if c not in available]
         if missing:
             raise KeyError(", ".join(missing))
-        texts = {k: str(npz[k]) if k in npz.files else "{}" for k in RESERVED}
-        data = {c: npz[c] for c in wanted}
-    return SignalsFile(data, json.loads(texts["scenario"]), json.loads(texts["metadata"]),
-                       texts["scenario"], texts["metadata"])
+        try:
+            texts = {k: str(_array(archive, members[k])) if k in members else "{}" for k in RESERVED}
+            data = {c: _array(archive, members[c]) for c in wanted}
+            documents = {k: json.loads(texts[k]) for k in RESERVED}
+        except SignalsFileError:
+            raise
+        except (ValueError, zipfile.BadZipFile, EOFError, OSError) as exc:  # a corrupt entry or header
+            raise SignalsFileError(f"not a readable signals file: {exc}") from None
+    return SignalsFile(data, documents["scenario"], documents["metadata"], texts["scenario"], texts["metadata"])
 
 
 def channel_names(source: bytes | str | Path) -> list[str]:
     """The channels of a signals file, in its order, without reading them."""
-    with np.load(io.BytesIO(source) if isinstance(source, bytes) else source, allow_pickle=False) as npz:
-        return [k for k in npz.files if k not in RESERVED]
+    with zipfile.ZipFile(io.BytesIO(source) if isinstance(source, bytes) else source) as archive:
+        return [k for k in _members(archive, None) if k not in RESERVED]

@@ -36,8 +36,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def create_key(url: str, name: str, admin: bool = False) -> str:
-    args = [sys.executable, "-m", "app.cli", "keys", "create", name, "--database-url", url] + (["--admin"] if admin else [])
+def create_key(url: str, name: str, admin: bool = False, team: str = "default") -> str:
+    args = [sys.executable, "-m", "app.cli", "keys", "create", name, "--team", team, "--database-url", url] + (
+        ["--admin"] if admin else [])
     return subprocess.run(args, capture_output=True, text=True, check=True).stdout.strip()
 
 

@@ -198,3 +198,17 @@ def test_bench_migrate_creates_the_schema(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "app.cli", "migrate", "--database-url", "postgresql+nodriver://x/y"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_one_owner_s_backlog_does_not_starve_another_s_first_job(database):
+    from app.auth.keys import create_key
+
+    _, database = database
+    (a, _), (b, _) = create_key(database, "a", team="t"), create_key(database, "b", team="t")
+    backlog = [queue.submit(database, SCENARIO, owner_id=a.id, team="t", reuse=False, tags=[str(i)])[0].id
+               for i in range(20)]
+    late, _ = queue.submit(database, SCENARIO, owner_id=b.id, team="t", reuse=False)
+    claimed = [queue.claim(database, "w", 30).id for _ in range(3)]
+    assert claimed == [backlog[0], late.id, backlog[1]]
+    urgent, _ = queue.submit(database, SCENARIO, owner_id=a.id, team="t", priority=5, reuse=False)
+    assert queue.claim(database, "w", 30).id == urgent.id  # priority still comes first

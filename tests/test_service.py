@@ -25,7 +25,8 @@ CASE_A = {"name": "case A outer, short", "defects": [{"location": "outer"}], "op
 @pytest.fixture(scope="module", params=DATABASES)
 def server(request, tmp_path_factory):
     with throwaway_database(request.param, tmp_path_factory.mktemp("service")) as url:
-        keys = {"alice": create_key(url, "alice"), "bob": create_key(url, "bob")}
+        keys = {"alice": create_key(url, "alice", team="lab-a"), "bob": create_key(url, "bob", team="lab-b"),
+                "ops": create_key(url, "ops", admin=True)}
         proc, base = start_server(url, "--workers", "2")
         yield {"base": base, "keys": keys, "url": url, "proc": proc}
         stop_server(proc)
@@ -111,12 +112,12 @@ def test_idempotency_key(server):
         assert other.status_code == 422
 
 
-def test_cancelling_a_running_job_stops_it_and_only_its_owner_may(server):
+def test_cancelling_a_running_job_stops_it_and_another_team_cannot_even_see_it(server):
     long = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 40, "sample_rate": 10000}}
     with client(server) as alice, client(server, "bob") as bob:
         job = alice.post("/v1/jobs", json={"scenario": long}).json()
         wait_for(alice, job["id"], statuses=("running",), timeout=60)
-        assert bob.post(f"/v1/jobs/{job['id']}/cancel").status_code == 403
+        assert bob.post(f"/v1/jobs/{job['id']}/cancel").status_code == 404
         assert alice.post(f"/v1/jobs/{job['id']}/cancel").status_code == 200
         done = wait_for(alice, job["id"], timeout=60)
         # Stopped mid-run (40 s simulated would take far longer than this test waits), not finished.
@@ -302,7 +303,11 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
     with client(server) as c:
         job = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
         assert wait_for(c, job["id"])["status"] == "succeeded"
-        text = httpx.get(f"{server['base']}/metrics", timeout=30)
+        assert httpx.get(f"{server['base']}/metrics", timeout=30).status_code == 401
+        assert c.get("/metrics").status_code == 403  # alice is no admin
+        with client(server, "ops") as ops:
+            text = ops.get("/metrics")
+            registered = ops.get("/v1/workers").json()
         assert text.headers["content-type"].startswith("text/plain; version=0.0.4")
         samples = {}
         for line in text.text.splitlines():
@@ -314,7 +319,6 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
         assert samples['bench_job_duration_seconds_bucket{status="succeeded",le="+Inf"}'] == count >= 1
         assert 0 < samples['bench_job_duration_seconds_sum{status="succeeded"}'] < 600 * count
         assert samples['bench_workers{state="idle"}'] + samples['bench_workers{state="busy"}'] == 2
-        registered = c.get("/v1/workers").json()
         workers = [w for w in registered if w["state"] in ("idle", "busy")]
         assert len(workers) == 2 and sum(w["jobs_done"] for w in registered) >= 1
         # The worker SIGKILLed by an earlier test is the silent one the metrics count.

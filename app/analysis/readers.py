@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import json
+import struct
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from app import signals
 from app.analysis.analyze import AnalysisError
 
 
@@ -50,25 +51,42 @@ def _pick(columns: dict[str, np.ndarray], channel: str | None, source: str) -> s
     raise AnalysisError(f"{source} has no channel {channel!r}; it has: {', '.join(names)}")
 
 
-def read_signal(path: str | Path, channel: str | None = None, sample_rate: float | None = None) -> Signal:
+def read_signal(path: str | Path, channel: str | None = None, sample_rate: float | None = None,
+                max_values: int | None = None) -> Signal:
     """Read one channel of a CSV (header row optional), NPZ or WAV file.
 
     CSV and NPZ columns named ``time`` and ``omega`` (rad/s) give the sample rate and the speed.
     An NPZ written by ``bench simulate`` also carries its sample rate in ``metadata``.  WAV integer
-    samples are scaled to [-1, 1).
+    samples are scaled to [-1, 1).  ``max_values`` bounds the values of the whole file (every
+    column), checked before the data is parsed, decompressed or converted: an NPZ's declared sizes
+    (8 bytes a value), a WAV's frames, a CSV's lines times its columns.
 
     Raises
     ------
-    AnalysisError : unreadable file, unknown format or channel, no sample rate
+    AnalysisError : unreadable file, unknown format or channel, no sample rate, too many values
     """
     path = Path(path)
     source = path.name
     suffix = path.suffix.lower()
+
+    def bounded(values: int) -> None:
+        if max_values is not None and values > max_values:
+            raise AnalysisError(f"{source} holds {values} values; the limit is {max_values}")
+
     try:
         if suffix == ".wav":
             from scipy.io import wavfile
 
-            rate, data = wavfile.read(path)
+            try:
+                rate, mapped = wavfile.read(path, mmap=True)  # the header only: nothing is read yet
+                bounded(int(mapped.size))
+                data = np.array(mapped)
+                del mapped
+            except ValueError as exc:
+                if "mmap" not in str(exc):  # a format memory-mapping cannot take (24-bit): bound by size
+                    raise
+                bounded(path.stat().st_size // 3)
+                rate, data = wavfile.read(path)
             if np.issubdtype(data.dtype, np.integer):
                 data = data / float(np.iinfo(data.dtype).max + 1)
             data = data.reshape(len(data), -1)
@@ -77,15 +95,17 @@ def read_signal(path: str | Path, channel: str | None = None, sample_rate: float
                 raise AnalysisError(f"{source} has {data.shape[1]} channels; no channel {index}")
             return Signal(data[:, index].astype(float), float(sample_rate or rate), f"channel {index}")
         if suffix == ".npz":
-            with np.load(path, allow_pickle=False) as npz:
-                columns = {k: npz[k] for k in npz.files if k not in ("scenario", "metadata")}
-                meta = json.loads(str(npz["metadata"])) if "metadata" in npz.files else {}
+            stored = signals.read(path, max_bytes=None if max_values is None else 8 * max_values)
+            columns, meta = stored.channels, stored.metadata
             rate = sample_rate or meta.get("sample_rate")
         elif suffix in (".csv", ".txt"):
             with open(path) as handle:
                 first = handle.readline()
             if not first.strip():
                 raise AnalysisError(f"{source} is empty")
+            with open(path, "rb") as handle:
+                lines = sum(block.count(b"\n") for block in iter(lambda: handle.read(1 << 20), b""))
+            bounded((lines + 1) * (first.count(",") + 1))
             has_header = any(c.isalpha() for c in first.replace("e", "").replace("E", ""))
             with warnings.catch_warnings():
                 warnings.simplefilter("error")  # a malformed line is an error, not a warning
@@ -100,7 +120,8 @@ def read_signal(path: str | Path, channel: str | None = None, sample_rate: float
             raise AnalysisError(f"{source}: unknown format {suffix!r} (CSV, NPZ or WAV)")
     except AnalysisError:
         raise
-    except (OSError, ValueError, KeyError, UserWarning) as exc:
+    except (OSError, ValueError, KeyError, UserWarning, EOFError, struct.error) as exc:
+        # signals.SignalsFileError is a ValueError: not a zip, a lying header, over the limit
         raise AnalysisError(f"cannot read {source}: {exc}") from None
     name = _pick(columns, channel, source)
     fs = _sample_rate(rate, columns.get("time"), source)

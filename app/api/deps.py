@@ -4,13 +4,16 @@ job filters of listings and datasets."""
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 
 from fastapi import Header, Query, Request
+from sqlalchemy import true
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.api.problems import Problem
 from app.auth.keys import find_key
+from app.jobs import queue
 from app.scenario.catalog import lookup_bearing
 from app.store.models import Job
 
@@ -19,9 +22,21 @@ Factory = sessionmaker[Session]
 
 @dataclass(frozen=True)
 class Caller:
-    id: str | None  # the API key's id (None: the single local user of an unauthenticated server)
+    """Who is asking: a key's id, name, team and role (or the single local user of a server
+    without keys, who is an admin)."""
+
+    id: str | None  # the API key's id (None: the local user)
     name: str
     admin: bool
+    team: str | None = None
+
+    def sees(self, row) -> bool:
+        """Whether a job or sweep is visible to this caller: its team's, or any for an admin."""
+        return self.admin or (row.team is not None and row.team == self.team)
+
+    def visible(self, model):
+        """The SQL condition of :meth:`sees` on ``model`` (Job or Sweep)."""
+        return true() if self.admin else model.team == self.team
 
 
 LOCAL_USER = Caller(id=None, name="local", admin=True)
@@ -39,28 +54,99 @@ def get_caller(request: Request, authorization: str | None = Header(None)) -> Ca
                       headers={"WWW-Authenticate": "Bearer"})
     key = find_key(request.app.state.factory, authorization[7:].strip())
     if key is None:
-        raise Problem(401, "unknown API key", headers={"WWW-Authenticate": "Bearer"})
-    return Caller(id=key.id, name=key.name, admin=key.admin)
+        raise Problem(401, "unknown, revoked or expired API key", headers={"WWW-Authenticate": "Bearer"})
+    return Caller(id=key.id, name=key.name, admin=key.admin, team=key.team)
 
 
 JSON_TYPES = ("application/json", "application/problem+json")
 
 
-async def read_json_body(request: Request, settings) -> object:
-    """The request body as JSON: 413 over the size limit, 415 for another content type, 400 if not JSON."""
+def content_type(request: Request) -> str:
+    return request.headers.get("content-type", "").split(";")[0].strip().lower()
+
+
+async def read_body(request: Request, limit: int) -> bytes:
+    """The request body, refused with 413 as soon as it is known to exceed ``limit`` bytes: from
+    its Content-Length before anything is read, else (chunked) while it arrives."""
     declared = request.headers.get("content-length")
-    if declared and declared.isdigit() and int(declared) > settings.max_request_bytes:
-        raise Problem(413, f"the request has {declared} bytes; the limit is {settings.max_request_bytes}")
-    body = await request.body()
-    if len(body) > settings.max_request_bytes:
-        raise Problem(413, f"the request has {len(body)} bytes; the limit is {settings.max_request_bytes}")
-    content_type = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
-    if body and content_type not in JSON_TYPES:
-        raise Problem(415, f"the body must be application/json, not {content_type}")
+    if declared and declared.isdigit() and int(declared) > limit:
+        raise Problem(413, f"the request has {declared} bytes; the limit is {limit}")
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise Problem(413, f"the request has more than {limit} bytes, the limit")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+async def read_json_body(request: Request, settings) -> dict:
+    """The request body as a JSON object: 413 over the size limit, 415 for another content type,
+    400 if not JSON or nested deeper than MAX_JSON_DEPTH, 422 if empty or not an object."""
+    # No type is taken as JSON; a browser's cross-site form (text/plain, form types) is refused.
+    if content_type(request) not in JSON_TYPES + ("",):
+        raise Problem(415, f"the body must be application/json, not {content_type(request)}")
+    body = await read_body(request, settings.max_request_bytes)
+    if not body.strip():
+        message = "a JSON object is required"
+        raise Problem(422, f"body: {message}", [{"field": "body", "message": message}])
+    if ESCAPED_NUL.search(body):  # PostgreSQL cannot store it in text; nobody means it
+        message = "NUL characters (\\u0000) are not accepted"
+        raise Problem(422, f"body: {message}", [{"field": "body", "message": message}])
+    if json_depth(body) > MAX_JSON_DEPTH:
+        message = f"nested deeper than {MAX_JSON_DEPTH} levels"
+        raise Problem(400, f"body: {message}", [{"field": "body", "message": message}])
     try:
-        return json.loads(body or b"{}")
+        document = json.loads(body)
     except ValueError as exc:
         raise Problem(400, f"body: not valid JSON ({exc})", [{"field": "body", "message": "not valid JSON"}]) from None
+    if not isinstance(document, dict):
+        message = f"a JSON object is required, not {type(document).__name__.replace('dict', 'object')}"
+        raise Problem(422, f"body: {message}", [{"field": "body", "message": message}])
+    return document
+
+
+ESCAPED_NUL = re.compile(rb"(?<!\\)\\u0000")
+MAX_JSON_DEPTH = 32  # a scenario is 4 deep, a sweep 6: anything deeper is an attack on the parser
+
+
+def json_depth(body: bytes) -> int:
+    """Deepest nesting of brackets outside strings, found without parsing (the parser recurses)."""
+    if body.count(b"[") + body.count(b"{") <= MAX_JSON_DEPTH:
+        return 0  # cannot be deeper: the usual case, without the scan
+    depth = deepest = 0
+    in_string = escaped = False
+    for byte in body:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif byte == 0x5C:  # backslash
+                escaped = True
+            elif byte == 0x22:
+                in_string = False
+        elif byte == 0x22:
+            in_string = True
+        elif byte in (0x5B, 0x7B):
+            depth += 1
+            deepest = max(deepest, depth)
+            if deepest > MAX_JSON_DEPTH:
+                return deepest
+        elif byte in (0x5D, 0x7D):
+            depth -= 1
+    return deepest
+
+
+def admit(factory: Factory, caller: Caller, settings, jobs: int, priority: int = 0) -> None:
+    """Refuse a submission of ``jobs`` jobs the caller may not make: a priority above
+    BENCH_MAX_USER_PRIORITY without being an admin (422), or more unfinished jobs than
+    BENCH_MAX_QUEUED_PER_KEY (429).  Every path that queues work calls it."""
+    if priority > settings.max_user_priority and not caller.admin:
+        message = f"{priority} is above {settings.max_user_priority}, which only an admin may exceed"
+        raise Problem(422, f"priority: {message}", [{"field": "priority", "message": message}])
+    queued = queue.unfinished(factory, caller.id)
+    if queued + jobs > settings.max_queued_per_key:
+        raise Problem(429, f"this key has {queued} jobs queued or running and asks for {jobs} more; the limit is "
+                           f"{settings.max_queued_per_key}", headers={"Retry-After": "10"})
 
 
 def refuse_callback_without_secret(callback_url: str | None, settings) -> None:

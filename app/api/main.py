@@ -7,6 +7,7 @@ import time
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from app import __version__
 from app.api import problems
@@ -42,10 +43,13 @@ class RequestLog:
                                                "ms": round(1000 * (time.perf_counter() - started), 1)})
 
 
-def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> FastAPI:
+def create_app(database_url: str, auth: bool = True, migrate: bool = True,
+               allowed_hosts: list[str] | None = None) -> FastAPI:
     """The API over the database at ``database_url`` (migrated on start unless ``migrate`` is False).
 
     ``auth=False`` serves a single local user without API keys (``bench serve --no-auth``, loopback only).
+    ``allowed_hosts``: the Host headers answered (400 for any other: a DNS-rebinding page cannot
+    reach a loopback server by its own name); None answers every host.
     """
 
     @asynccontextmanager
@@ -61,6 +65,8 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True) -> Fa
                   description="Submit bench scenarios, follow their jobs, download signals, results and reports.")
     app.state.auth = auth
     app.add_middleware(RequestLog)
+    if allowed_hosts:
+        app.add_middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)
 
     problems.install(app)
     problems.install_openapi(app)

@@ -7,7 +7,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field, ValidationError
-from sqlalchemy.exc import InterfaceError, OperationalError
+from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException
 
 from app.scenario.errors import field_path
@@ -112,6 +112,13 @@ def install(app) -> None:
         # A restarting or unreachable database: nothing was changed, and a retry will do.
         return problem_response(503, "the result database is unavailable; retry shortly", request.url.path,
                                 headers={"Retry-After": "2"})
+
+    @app.exception_handler(DataError)
+    async def _unstorable(request: Request, exc: Exception):
+        # A value the database refuses (a NUL character in a query parameter on PostgreSQL): the
+        # request's fault, and nothing was changed.
+        return problem_response(400, "a parameter holds a value the database cannot take (a NUL character?)",
+                                request.url.path)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):

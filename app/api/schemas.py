@@ -15,7 +15,7 @@ __all__ = ["JobPage", "JobRequest", "JobView", "SweepMemberView", "SweepView", "
 class JobRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    scenario: dict = Field(default_factory=dict, description="the scenario (README, Scenario; docs/model.md)")
+    scenario: dict = Field(description="the scenario (docs/scenario.md); {} is the paper's healthy bench")
     priority: StrictInt = Field(0, ge=-100, le=100, description="higher runs first")
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(
         default_factory=list, max_length=20, description="free labels to filter by (at most 20, 100 characters each)")

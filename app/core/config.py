@@ -30,8 +30,13 @@ class Settings(BaseSettings):
     max_attempts: int = Field(DEFAULT_MAX_ATTEMPTS, gt=0, description="Runs of a job before it fails for good.")
     max_request_bytes: int = Field(1_000_000, gt=0, description="Largest job submission body, bytes (413 above).")
     max_upload_bytes: int = Field(100_000_000, gt=0, description="Largest measured-signal upload, bytes (413 above).")
+    max_upload_values: int = Field(
+        20_000_000, gt=0, description="Most values (all columns) a measured-signal upload may hold once decompressed "
+        "(422 above), checked before it is decompressed or parsed.")
     max_queued_per_key: int = Field(10_000, gt=0, description="Queued jobs one API key may have (429 above).")
     max_sweep_members: int = Field(10_000, gt=0, description="Members (jobs) one sweep may create.")
+    max_user_priority: int = Field(10, ge=-100, le=100, description="Highest job priority a key that is not an "
+                                   "admin may ask for (422 above); admins up to 100.")
     job_time_limit: float = Field(
         3600.0, gt=0, description="Wall time one job may run, s; a job over it is stopped and failed (not retried).")
     retention_days: float | None = Field(
@@ -44,6 +49,13 @@ class Settings(BaseSettings):
         "completion callbacks; unset: callbacks are refused (`bench webhook-secret` makes one).")
     webhook_retry_seconds: float = Field(5.0, gt=0, description="First retry delay of a failed callback, s; "
                                                                  "doubled per attempt, at most an hour.")
+    allowed_hosts: list[str] | None = Field(
+        None, description="Host names the API answers (a JSON list, e.g. [\"bench.lab.example\"]); unset: the "
+        "loopback names on a loopback address, any elsewhere.")
+    metrics_public: bool = Field(False, description="Serve /metrics without a key (it names hosts and counts "
+                                 "every team's jobs: an admin key is needed otherwise).")
+    webhook_allow_private: bool = Field(False, description="Allow callback URLs on loopback, private and link-local "
+                                        "addresses (tests, a lab's own receiver); they are refused otherwise.")
     log_format: str = Field("text", pattern="^(text|json)$", description="Log lines as text or as JSON objects.")
     log_level: str = Field("INFO", pattern="^(DEBUG|INFO|WARNING|ERROR)$", description="Log level.")
 

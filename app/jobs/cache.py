@@ -1,7 +1,7 @@
 """The result cache: a job whose scenario was simulated before reuses that result.
 
-Same canonical scenario (seed included: ``scenario_hash``), same engine version, signals not
-pruned, and a report if this job wants one: the result and artefacts are copied inside the database
+Same canonical scenario (seed included: ``scenario_hash``), same team, same engine version, signals
+not pruned, and a report if this job wants one: the result and artefacts are copied inside the database
 (``INSERT ... SELECT``, no blob passes through Python); the queue then makes the job succeeded at
 birth, with ``cached_from`` naming the job that ran the simulation.
 """
@@ -20,6 +20,8 @@ def reuse(session: Session, job: Job, engine_version: str, now) -> str | None:
     of the job that ran it (None: nothing reused)."""
     query = (select(Job.id, Job.cached_from).join(Result, Result.job_id == Job.id)
              .where(Job.scenario_hash == job.scenario_hash, Job.status == JobStatus.SUCCEEDED, Job.id != job.id,
+                    # Within the team only: a hit would tell one team what another simulated.
+                    Job.team.is_(None) if job.team is None else Job.team == job.team,
                     Result.engine_version == engine_version, Result.pruned_at.is_(None))
              .order_by(Job.finished_at, Job.id).limit(1))
     if job.report:

@@ -18,7 +18,7 @@ FORMATS = ("csv", "npz", "wav")
 class AnalysisRequest(BaseModel):
     """The parameters of a measured-signal analysis (the query of ``POST /v1/analyses``)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     format: str = Field(pattern="^(csv|npz|wav)$", description="the upload's format")
     bearing: str = Field(min_length=1, max_length=50, description="catalog designation, e.g. 6205")
@@ -37,24 +37,25 @@ class AnalysisRequest(BaseModel):
                                      "whose SES the report draws beside this one, in shaft orders")
 
 
-def read_upload(content: bytes, request: AnalysisRequest):
-    """The uploaded signal (raises AnalysisError for a file that cannot be read)."""
+def read_upload(content: bytes, request: AnalysisRequest, max_values: int | None):
+    """The uploaded signal (raises AnalysisError for a file that cannot be read, or that holds
+    more than ``max_values`` values)."""
     from app.analysis.readers import read_signal
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"upload.{request.format}"
         path.write_bytes(content)
-        return read_signal(path, request.channel, request.sample_rate)
+        return read_signal(path, request.channel, request.sample_rate, max_values)
 
 
-def analyse_upload(content: bytes, request: AnalysisRequest, checkpoint=None):
+def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | None, checkpoint=None):
     """(signal, analysis, bearing entry); raises AnalysisError (bad file, too short) or KeyError
     (bearing).  ``checkpoint`` as for :func:`app.analysis.analyze`."""
     from app.analysis import analyze
     from app.scenario import lookup_bearing
 
     entry = lookup_bearing(request.bearing)
-    signal = read_upload(content, request)
+    signal = read_upload(content, request, max_values)
     band = None if request.full_band else ((request.band_low, request.band_high)
                                           if request.band_low and request.band_high else "kurtogram")
     omega = signal.omega if request.speed_hz is None else None

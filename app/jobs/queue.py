@@ -1,7 +1,7 @@
 """Queue operations on the jobs table; each is one short transaction.
 
 A job moves queued -> running -> succeeded | failed | cancelled.  A worker claims the best queued
-job (highest priority, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
+job (highest priority, then the lowest fair rank: the owner with the shortest backlog, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
 ``FOR UPDATE SKIP LOCKED`` on PostgreSQL (SQLite serialises writers anyway, and ignores it).  The
 claim carries a lease that heartbeats renew; the rescuer re-queues jobs whose lease expired (a
 worker killed, a machine lost) until ``max_attempts``, then fails them with the reason.  Every
@@ -16,7 +16,7 @@ import json
 import uuid
 from datetime import datetime, timedelta
 
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker, undefer
 
@@ -25,7 +25,7 @@ from app.scenario.models import Scenario
 from app.jobs.output import ArtefactData
 from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Callback, Job, Result
-from app.store.status import DEFAULT_MAX_ATTEMPTS, JobStatus
+from app.store.status import DEFAULT_MAX_ATTEMPTS, UNFINISHED, JobStatus
 
 
 class IdempotencyConflict(ValueError):
@@ -49,16 +49,29 @@ def new_job(scenario: Scenario, **fields) -> Job:
 
 
 def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),
-            owner_id: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True,
+            owner_id: str | None = None, team: str | None = None, fair_rank: int = 0,
+            max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True,
             idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
             now: datetime | None = None, kind: str = "simulation", content: bytes | None = None) -> Job:
     """A queued job: ``document`` is the scenario (or an analysis's parameters), ``digest_of_input``
-    its content hash, ``digest`` the request hash of an idempotent submission."""
+    its content hash, ``digest`` the request hash of an idempotent submission, ``fair_rank`` its
+    place in its owner's backlog (:func:`unfinished`)."""
     return Job(id=uuid.uuid4().hex, kind=kind, status=JobStatus.QUEUED, priority=priority, scenario=document,
-               scenario_hash=digest_of_input, tags=json.dumps(list(tags)), owner_id=owner_id,
+               scenario_hash=digest_of_input, tags=json.dumps(list(tags)), owner_id=owner_id, team=team,
+               fair_rank=fair_rank,
                idempotency_key=idempotency_key, request_hash=digest, attempts=0, max_attempts=max_attempts,
                progress=0.0, cancel_requested=False, created_at=now or utcnow(), report=report,
                sweep_id=sweep_id, input=content)
+
+
+def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) -> int:
+    """Queued and running jobs of ``owner_id``: the per-key quota, and the fair rank of its next job."""
+    query = select(func.count()).select_from(Job).where(
+        Job.owner_id.is_(None) if owner_id is None else Job.owner_id == owner_id, Job.status.in_(UNFINISHED))
+    if isinstance(source, Session):
+        return source.scalar(query)
+    with source() as session:
+        return session.scalar(query)
 
 
 def add_job(session: Session, job: Job, reuse: bool = True) -> None:
@@ -83,7 +96,8 @@ def add_callback(session: Session, kind: str, subject_id: str, url: str | None) 
 
 
 def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int = 0, tags: list[str] = (),
-           owner_id: str | None = None, idempotency_key: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS,
+           owner_id: str | None = None, team: str | None = None, idempotency_key: str | None = None,
+           max_attempts: int = DEFAULT_MAX_ATTEMPTS,
            report: bool = True, reuse: bool = True, callback_url: str | None = None) -> tuple[Job, bool]:
     """Queue a job; returns (job, created).  A repeated ``idempotency_key`` of the same owner
     returns the first job if the request is the same, and raises :class:`IdempotencyConflict`
@@ -104,7 +118,8 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
             job = existing(session)
             if job is not None:
                 return job, False
-            job = new_job(scenario, priority=priority, tags=tags, owner_id=owner_id, max_attempts=max_attempts,
+            job = new_job(scenario, priority=priority, tags=tags, owner_id=owner_id, team=team,
+                          fair_rank=unfinished(session, owner_id), max_attempts=max_attempts,
                           report=report, idempotency_key=idempotency_key, digest=digest)
             add_job(session, job, reuse)
             add_callback(session, "job", job.id, callback_url)
@@ -119,14 +134,15 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
 
 
 def submit_analysis(factory: sessionmaker[Session], content: bytes, request, *, owner_id: str | None = None,
-                    max_attempts: int = DEFAULT_MAX_ATTEMPTS) -> Job:
+                    team: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS) -> Job:
     """Queue the analysis of an uploaded measurement (``request``: an AnalysisRequest)."""
     from app.jobs.measured import request_json
 
     parameters = request_json(request)
-    job = _queued(parameters, hashlib.sha256(parameters.encode() + content).hexdigest(), kind="analysis",
-                  content=content, owner_id=owner_id, max_attempts=max_attempts, report=request.report)
     with transaction(factory) as session:
+        job = _queued(parameters, hashlib.sha256(parameters.encode() + content).hexdigest(), kind="analysis",
+                      content=content, owner_id=owner_id, team=team, fair_rank=unfinished(session, owner_id),
+                      max_attempts=max_attempts, report=request.report)
         session.add(job)
     return job
 
@@ -141,7 +157,7 @@ def claim(factory: sessionmaker[Session], worker_id: str, lease_seconds: float) 
     now = utcnow()
     candidate = (
         select(Job.id).where(Job.status == JobStatus.QUEUED)
-        .order_by(Job.priority.desc(), Job.created_at, Job.id).limit(1)
+        .order_by(Job.priority.desc(), Job.fair_rank, Job.created_at, Job.id).limit(1)
         .with_for_update(skip_locked=True).scalar_subquery()
     )
     with transaction(factory) as session:

@@ -24,6 +24,9 @@ class ApiKey(Base):
     key_hash: Mapped[str] = mapped_column(String(64), unique=True)  # SHA-256 of the secret
     admin: Mapped[bool] = mapped_column(Boolean, default=False)
     created_at: Mapped[datetime] = mapped_column(DateTime())
+    team: Mapped[str] = mapped_column(String(100), default="default", server_default="default")
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    expires_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
 
 
 class Job(Base):
@@ -33,7 +36,8 @@ class Job(Base):
         # NULLs are distinct in a unique constraint: the single local user (owner NULL) needs its own.
         Index("uq_jobs_local_idempotency", "idempotency_key", unique=True,
               sqlite_where=text("owner_id IS NULL"), postgresql_where=text("owner_id IS NULL")),
-        Index("ix_jobs_claim", "status", "priority", "created_at"),
+        Index("ix_jobs_claim", "status", "priority", "fair_rank", "created_at"),
+        Index("ix_jobs_team", "team", "created_at"),
         Index("ix_jobs_lease", "status", "lease_expires_at"),
     )
 
@@ -64,6 +68,11 @@ class Job(Base):
     report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures
     cached_from: Mapped[str | None] = mapped_column(String(32), nullable=True)  # job whose result was reused
     sweep_id: Mapped[str | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True, index=True)
+    # The owner's team (None: the local user of a server without keys), which alone may see it.
+    team: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    # Claim order at equal priority: how many unfinished jobs its owner had when it was queued, so
+    # that one owner's backlog does not starve another's first job (queue.claim).
+    fair_rank: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
 
 class Result(Base):
@@ -115,6 +124,7 @@ class Sweep(Base):
     name: Mapped[str] = mapped_column(String(200))
     request: Mapped[str] = mapped_column(Text)  # the SweepRequest as JSON
     owner_id: Mapped[str | None] = mapped_column(ForeignKey("api_keys.id"), nullable=True)
+    team: Mapped[str | None] = mapped_column(String(100), nullable=True)
     members: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(DateTime())
 

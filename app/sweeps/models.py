@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 from dataclasses import dataclass
 from typing import Annotated, Literal, Union
 
@@ -104,6 +105,24 @@ class SweepInvalid(ValueError):
         self.errors = errors
 
 
+def design_size(request: SweepRequest) -> int:
+    """Points of the design (before repetitions), from the axes' lengths: nothing is expanded."""
+    if request.design.type != "factorial":
+        return request.design.samples
+    return math.prod(len(p.values) if p.values is not None else p.range.num for p in request.parameters)
+
+
+def check_size(request: SweepRequest, max_members: int) -> int:
+    """The members of the sweep (points x repetitions), counted from its axes before anything is
+    expanded; raises :class:`SweepInvalid` above ``max_members``."""
+    points = design_size(request)
+    total = points * request.repetitions
+    if total > max_members:
+        raise SweepInvalid([{"field": "parameters", "message": f"the sweep has {total} members "
+                             f"({points} x {request.repetitions} repetitions); the limit is {max_members}"}])
+    return total
+
+
 def design_values(request: SweepRequest) -> list[dict]:
     """The design: one {path: value} per member, before repetitions."""
     params = request.parameters
@@ -133,11 +152,8 @@ def design_values(request: SweepRequest) -> list[dict]:
 def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = ScenarioLimits()) -> list[Member]:
     """Every member scenario, validated and within ``limits``; raises :class:`SweepInvalid` naming
     each bad combination (and nothing is queued), or when the sweep is too large."""
+    check_size(request, max_members)
     values = design_values(request)
-    total = len(values) * request.repetitions
-    if total > max_members:
-        raise SweepInvalid([{"field": "parameters", "message": f"the sweep has {total} members "
-                             f"({len(values)} x {request.repetitions} repetitions); the limit is {max_members}"}])
     members, errors = [], []
     for index, point in enumerate(values):
         for repetition in range(request.repetitions):

@@ -24,19 +24,21 @@ from app.sweeps.models import SweepRequest, expand
 
 
 def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: str | None, max_members: int,
-           limits: ScenarioLimits,
+           limits: ScenarioLimits, team: str | None = None,
            max_attempts: int) -> Sweep:
     """Expand and validate ``request``, then queue every member; raises SweepInvalid (nothing queued)."""
     members = expand(request, max_members, limits)
     now = utcnow()
     sweep = Sweep(id=uuid.uuid4().hex, name=request.name, request=request.model_dump_json(), owner_id=owner_id,
-                  members=len(members), created_at=now)
+                  team=team, members=len(members), created_at=now)
     with transaction(factory) as session:
         session.add(sweep)
         session.flush()
-        for m in members:
+        backlog = queue.unfinished(session, owner_id)
+        for rank, m in enumerate(members, start=backlog):
             job = queue.new_job(m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
-                                max_attempts=max_attempts, report=request.report, sweep_id=sweep.id, now=now)
+                                team=team, fair_rank=rank, max_attempts=max_attempts, report=request.report,
+                                sweep_id=sweep.id, now=now)
             queue.add_job(session, job, reuse=True)
             session.add(SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
                                     values=json.dumps(m.values)))

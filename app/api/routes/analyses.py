@@ -7,13 +7,16 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import Caller, Factory, get_caller, get_factory
+from app.api.deps import Caller, Factory, admit, content_type, get_caller, get_factory, read_body
 from app.api.problems import Problem, documented
 from app.api.schemas import JobView
 from app.core.config import get_settings
 from app.jobs import queue
 from app.jobs.measured import AnalysisRequest, read_upload, stored_reference
 
+# What a measured file may be sent as (or untyped); a browser's cross-site form (text/plain, form types)
+# is refused.
+UPLOAD_TYPES = ("application/octet-stream", "text/csv", "audio/wav", "audio/x-wav", "audio/wave", "application/zip")
 router = APIRouter(prefix="/v1/analyses", tags=["analyses"], responses=documented(401, 503))
 
 
@@ -22,13 +25,13 @@ router = APIRouter(prefix="/v1/analyses", tags=["analyses"], responses=documente
              openapi_extra={"requestBody": {"required": True, "content": {
                  "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
                  "text/csv": {"schema": {"type": "string"}}}}},
-             responses=documented(413, 422))
+             responses=documented(413, 415, 422, 429))
 async def submit_analysis(request: Request, response: Response, params: Annotated[AnalysisRequest, Query()],
                           factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
     settings = get_settings()
-    content = await request.body()
-    if len(content) > settings.max_upload_bytes:
-        raise Problem(413, f"the upload has {len(content)} bytes; the limit is {settings.max_upload_bytes}")
+    if content_type(request) not in UPLOAD_TYPES + ("",):  # untyped is taken as octet-stream
+        raise Problem(415, f"the upload must be one of {', '.join(UPLOAD_TYPES)}, not {content_type(request)}")
+    content = await read_body(request, settings.max_upload_bytes)
     from app.analysis import AnalysisError
     from app.scenario import lookup_bearing
 
@@ -36,14 +39,28 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
         lookup_bearing(params.bearing)
     except KeyError as exc:
         raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
-    if params.compare_with and await run_in_threadpool(stored_reference, factory, params.compare_with, False) is None:
+    await run_in_threadpool(admit, factory, caller, settings, 1)
+    if params.compare_with and not await run_in_threadpool(_visible_reference, factory, caller, params.compare_with):
         message = "not a succeeded simulation job with an analysed, unpruned result"
         raise Problem(422, f"compare_with: {message}", [{"field": "compare_with", "message": message}])
     try:
-        await run_in_threadpool(read_upload, content, params)  # a malformed file is refused now, not later
+        # What the worker would refuse is refused now: a malformed file, a signal without a speed.
+        signal = await run_in_threadpool(read_upload, content, params, settings.max_upload_values)
     except AnalysisError as exc:
         raise Problem(422, f"body: {exc}", [{"field": "body", "message": str(exc)}]) from None
+    if params.speed_hz is None and signal.omega is None:
+        message = "the shaft speed is needed: give speed_hz, or upload a file with an omega column"
+        raise Problem(422, f"speed_hz: {message}", [{"field": "speed_hz", "message": message}])
     job = await run_in_threadpool(queue.submit_analysis, factory, content, params, owner_id=caller.id,
-                                  max_attempts=settings.max_attempts)
+                                  team=caller.team, max_attempts=settings.max_attempts)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return JobView.of(job)
+
+
+def _visible_reference(factory: Factory, caller: Caller, job_id: str) -> bool:
+    """Whether ``job_id`` is a simulation the caller may see with an analysed, unpruned result."""
+    try:
+        job = queue.get(factory, job_id)
+    except queue.NotFound:
+        return False
+    return caller.sees(job) and stored_reference(factory, job_id, with_signals=False) is not None

@@ -9,10 +9,10 @@ import json
 import numpy as np
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import func, select
+from sqlalchemy import select
 
 from app.api.deps import (
-    Caller, Factory, JobFilter, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
+    Caller, Factory, JobFilter, admit, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
 )
 from app.api.problems import Problem, checked, documented, validated
 from app.api.schemas import JobPage, JobRequest, JobView
@@ -22,16 +22,20 @@ from app.jobs import queue
 from app.scenario.limits import ScenarioLimits, check_limits
 from app.scenario.models import Scenario
 from app.store.models import Artefact, Job, Result
-from app.store.status import UNFINISHED, JobStatus
+from app.store.status import JobStatus
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=documented(401, 503))
 
 
-def _job(factory: Factory, job_id: str) -> Job:
+def _job(factory: Factory, job_id: str, caller: Caller) -> Job:
+    """The job, if the caller may see it; 404 otherwise, as if it did not exist."""
     try:
-        return queue.get(factory, job_id)
+        job = queue.get(factory, job_id)
     except queue.NotFound:
-        raise Problem(404, f"no job {job_id}") from None
+        job = None
+    if job is None or not caller.sees(job):
+        raise Problem(404, f"no job {job_id}")
+    return job
 
 
 @router.post("", status_code=202, response_model=JobView, summary="Submit a scenario",
@@ -55,15 +59,10 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
             idempotency_key: str | None, settings) -> Job:
     replay = idempotency_key is not None and queue.find_idempotent(factory, caller.id, idempotency_key) is not None
     if not replay:  # a retried submission is answered even at the limit
-        with factory() as session:
-            queued = session.scalar(select(func.count()).select_from(Job).where(
-                Job.owner_id == caller.id, Job.status.in_(UNFINISHED)))
-        if queued >= settings.max_queued_per_key:
-            raise Problem(429, f"{queued} jobs of this key are queued or running (limit "
-                               f"{settings.max_queued_per_key})", headers={"Retry-After": "10"})
+        admit(factory, caller, settings, jobs=1, priority=payload.priority)
     try:
         job, _ = queue.submit(factory, scenario, priority=payload.priority, tags=payload.tags, owner_id=caller.id,
-                              idempotency_key=idempotency_key, max_attempts=settings.max_attempts,
+                              team=caller.team, idempotency_key=idempotency_key, max_attempts=settings.max_attempts,
                               report=payload.report, reuse=payload.cache, callback_url=payload.callback_url)
     except queue.IdempotencyConflict as exc:
         raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
@@ -73,7 +72,7 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
 @router.get("/{job_id}", response_model=JobView, summary="Status, progress and links of a job",
             responses=documented(404))
 def get_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
-    return JobView.of(_job(factory, job_id))
+    return JobView.of(_job(factory, job_id, caller))
 
 
 def _cursor(job: Job) -> str:
@@ -84,7 +83,7 @@ def _cursor(job: Job) -> str:
 def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
               filters: JobFilter = Depends(), limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
-    query = filters.apply(select(Job).order_by(Job.created_at.desc(), Job.id.desc()))
+    query = filters.apply(select(Job).where(caller.visible(Job)).order_by(Job.created_at.desc(), Job.id.desc()))
     if status:
         query = query.where(Job.status == status)
     if cursor:
@@ -103,17 +102,15 @@ def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(
     return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=_cursor(jobs[-1]) if more else None)
 
 
-@router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job",
-             responses=documented(403, 404))
+@router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job (any of the team's)",
+             responses=documented(404))
 def cancel_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
-    job = _job(factory, job_id)
-    if not caller.admin and job.owner_id != caller.id:
-        raise Problem(403, "only the job's owner or an admin may cancel it")
+    _job(factory, job_id, caller)  # a team's members may cancel each other's jobs (docs/security.md)
     return JobView.of(queue.cancel(factory, job_id))
 
 
-def _result(factory: Factory, job_id: str) -> Result:
-    job = _job(factory, job_id)
+def _result(factory: Factory, job_id: str, caller: Caller) -> Result:
+    job = _job(factory, job_id, caller)
     if job.status != JobStatus.SUCCEEDED:
         raise Problem(409, f"job {job_id} is {job.status}; results exist once it has succeeded")
     with factory() as session:  # without the signals (deferred): /result reads the summary only
@@ -131,7 +128,7 @@ def _unpruned(result: Result) -> Result:
 @router.get("/{job_id}/result", summary="Summary: provenance, characteristic frequencies, metrics, diagnosis",
             responses=documented(404, 409))
 def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> dict:
-    return json.loads(_result(factory, job_id).summary)
+    return json.loads(_result(factory, job_id, caller).summary)
 
 
 @router.get("/{job_id}/signals", summary="The signals as NPZ, CSV, HDF5 or MAT, optionally a channel selection",
@@ -139,7 +136,7 @@ def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
                        **documented(404, 409, 410, 422)})
 def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                 format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
-    _unpruned(_result(factory, job_id))
+    _unpruned(_result(factory, job_id, caller))
     with factory() as session:
         blob = session.scalar(select(Result.signals).where(Result.job_id == job_id))
     wanted = None if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
@@ -177,8 +174,8 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
                     headers={"Content-Disposition": f'attachment; filename="{job_id}.{format}"'})
 
 
-def _artefact(factory: Factory, job_id: str, name: str, if_none_match: str | None) -> Response:
-    _unpruned(_result(factory, job_id))
+def _artefact(factory: Factory, job_id: str, caller: Caller, name: str, if_none_match: str | None) -> Response:
+    _unpruned(_result(factory, job_id, caller))
     with factory() as session:  # the content (deferred) is read only when it is sent
         artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == name))
         if artefact is None:
@@ -196,7 +193,7 @@ def _artefact(factory: Factory, job_id: str, name: str, if_none_match: str | Non
                        **documented(404, 409, 410)})
 def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                if_none_match: str | None = Header(None)) -> Response:
-    return _artefact(factory, job_id, "report.pdf", if_none_match)
+    return _artefact(factory, job_id, caller, "report.pdf", if_none_match)
 
 
 @router.get("/{job_id}/figures/{name}.png", summary="A report figure",
@@ -204,4 +201,4 @@ def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
                        **documented(404, 409, 410)})
 def get_figure(job_id: str, name: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                if_none_match: str | None = Header(None)) -> Response:
-    return _artefact(factory, job_id, f"{name}.png", if_none_match)
+    return _artefact(factory, job_id, caller, f"{name}.png", if_none_match)

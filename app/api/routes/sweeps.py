@@ -14,7 +14,7 @@ from sqlalchemy import select
 from starlette.background import BackgroundTask
 
 from app.api.deps import (
-    Caller, Factory, JobFilter, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
+    Caller, Factory, JobFilter, admit, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
 )
 from app.api.problems import Problem, documented, validated
 from app.api.schemas import JobView, SweepMemberView, SweepView
@@ -24,22 +24,26 @@ from app.scenario.limits import ScenarioLimits
 from app.store.status import UNFINISHED, JobStatus
 from app.sweeps import service
 from app.sweeps.dataset import DatasetError, write_dataset
-from app.sweeps.models import SweepInvalid, SweepRequest
+from app.sweeps.models import SweepInvalid, SweepRequest, check_size
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], responses=documented(401, 503))
 datasets = APIRouter(prefix="/v1/datasets", tags=["sweeps"], responses=documented(401, 503))
 MEDIA = {"h5": "application/x-hdf5", "npz": "application/octet-stream"}
 
 
-def _status(factory: Factory, sweep_id: str) -> service.SweepStatus:
+def _status(factory: Factory, sweep_id: str, caller: Caller) -> service.SweepStatus:
+    """The sweep, if the caller may see it; 404 otherwise, as if it did not exist."""
     try:
-        return service.get(factory, sweep_id)
+        status = service.get(factory, sweep_id)
     except queue.NotFound:
-        raise Problem(404, f"no sweep {sweep_id}") from None
+        status = None
+    if status is None or not caller.sees(status.sweep):
+        raise Problem(404, f"no sweep {sweep_id}")
+    return status
 
 
 @router.post("", status_code=202, response_model=SweepView, summary="Create a sweep: its members are queued as jobs",
-             responses=documented(400, 413, 415, 422))
+             responses=documented(400, 413, 415, 422, 429))
 async def create_sweep(request: Request, factory: Factory = Depends(get_factory),
                        caller: Caller = Depends(get_caller)) -> SweepView:
     settings = get_settings()
@@ -47,7 +51,9 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
     sweep_request = validated(SweepRequest, raw)
     refuse_callback_without_secret(sweep_request.callback_url, settings)
     try:
-        sweep = await run_in_threadpool(service.create, factory, sweep_request, owner_id=caller.id,
+        members = check_size(sweep_request, settings.max_sweep_members)
+        await run_in_threadpool(admit, factory, caller, settings, members, sweep_request.priority)
+        sweep = await run_in_threadpool(service.create, factory, sweep_request, owner_id=caller.id, team=caller.team,
                                         max_members=settings.max_sweep_members, limits=ScenarioLimits.of(settings),
                                         max_attempts=settings.max_attempts)
     except SweepInvalid as exc:
@@ -58,16 +64,14 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
 @router.get("/{sweep_id}", response_model=SweepView, summary="Aggregate status and progress of a sweep",
             responses=documented(404))
 def get_sweep(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> SweepView:
-    return SweepView.of(_status(factory, sweep_id))
+    return SweepView.of(_status(factory, sweep_id, caller))
 
 
 @router.post("/{sweep_id}/cancel", response_model=SweepView, summary="Cancel every unfinished member",
-             responses=documented(403, 404))
+             responses=documented(404))
 def cancel_sweep(sweep_id: str, factory: Factory = Depends(get_factory),
                  caller: Caller = Depends(get_caller)) -> SweepView:
-    status = _status(factory, sweep_id)
-    if not caller.admin and status.sweep.owner_id != caller.id:
-        raise Problem(403, "only the sweep's owner or an admin may cancel it")
+    _status(factory, sweep_id, caller)  # any member of the team may cancel it (docs/security.md)
     service.cancel(factory, sweep_id)
     return SweepView.of(service.get(factory, sweep_id))
 
@@ -77,7 +81,7 @@ def cancel_sweep(sweep_id: str, factory: Factory = Depends(get_factory),
 def sweep_jobs(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$")
                ) -> list[SweepMemberView]:
-    _status(factory, sweep_id)
+    _status(factory, sweep_id, caller)
     return [SweepMemberView(member=m.member, repetition=m.repetition, values=json.loads(m.values), job=JobView.of(j))
             for m, j in service.members(factory, sweep_id, status)]
 
@@ -108,7 +112,7 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
 def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                   format: str = Query("h5", pattern="^(h5|npz)$"), channels: str | None = None,
                   partial: bool = Query(False, description="export the succeeded members of an unfinished sweep")):
-    status = _status(factory, sweep_id)
+    status = _status(factory, sweep_id, caller)
     unfinished = status.counts.get(JobStatus.QUEUED, 0) + status.counts.get(JobStatus.RUNNING, 0)
     if unfinished and not partial:
         raise Problem(409, f"{unfinished} of {status.sweep.members} members have not finished; wait, or ask for "
@@ -126,7 +130,7 @@ def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller
 def sweep_report(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)):
     from app.reports.sweep import write_sweep_pdf
 
-    status = _status(factory, sweep_id)
+    status = _status(factory, sweep_id, caller)
     if status.status in UNFINISHED:
         raise Problem(409, f"sweep {sweep_id} is {status.status}; its report exists once every member has finished")
     details, log_paths = service.report_details(status)
@@ -150,7 +154,8 @@ def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depen
     from app.store.models import Job
 
     limit = get_settings().max_sweep_members
-    query = filters.apply(select(Job).where(Job.status == JobStatus.SUCCEEDED, Job.kind == "simulation")
+    query = filters.apply(select(Job).where(Job.status == JobStatus.SUCCEEDED, Job.kind == "simulation",
+                                            caller.visible(Job))
                           .order_by(Job.created_at, Job.id))
     with factory() as session:
         jobs = list(session.scalars(query.limit(limit + 1)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from app import signals
+from app.core.config import get_settings
 from app.jobs.handlers.context import JobContext
 from app.jobs.handlers.rendering import render_artefacts
 from app.jobs.measured import AnalysisRequest, analyse_upload, stored_reference
@@ -15,7 +16,7 @@ def run(job, context: JobContext) -> JobOutput:
     """The job's upload (``job.input``) analysed with its parameters (``job.scenario``)."""
     request = AnalysisRequest.model_validate_json(job.scenario)
     reference = stored_reference(context.factory, request.compare_with) if request.compare_with else None
-    return run_analysis(job.input, request, reference, context.checkpoint)
+    return run_analysis(job.input, request, reference, context.checkpoint, get_settings().max_upload_values)
 
 
 def reference_analysis(stored: bytes, summary: dict):
@@ -31,13 +32,14 @@ def reference_analysis(stored: bytes, summary: dict):
                    speed_hz=summary["analysis"]["speed_hz"])
 
 
-def run_analysis(content: bytes, request: AnalysisRequest, reference=None, checkpoint=lambda progress=None: None):
+def run_analysis(content: bytes, request: AnalysisRequest, reference=None, checkpoint=lambda progress=None: None,
+                 max_values: int | None = None):
     """The JobOutput of a measured signal.  ``reference`` is (signals file, summary, label) of the
     simulation to compare with; ``checkpoint(progress)`` records progress and may stop the job."""
     from app.reports import ReportInput
 
     checkpoint(0.05)
-    signal, analysis, entry = analyse_upload(content, request, checkpoint)
+    signal, analysis, entry = analyse_upload(content, request, max_values, checkpoint)
     checkpoint(0.5)
     time = np.arange(signal.x.size) / signal.fs
     summary = {"provenance": {"kind": "measured", "request": request.model_dump(), "samples": int(signal.x.size),

@@ -1,0 +1,206 @@
+"""Hostile input and other teams, against a real server on loopback: every probe of the security
+review refused before it costs anything, and nothing of one team visible to another."""
+
+import io
+import json
+import subprocess
+import sys
+import zipfile
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.service import create_key, start_server, stop_server, wait_for
+
+SHORT = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
+         "simulation": {"duration": 0.3, "sample_rate": 20000}, "outputs": ["acc_sensor", "acc_x"]}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    url = f"sqlite:///{tmp_path_factory.mktemp('security') / 'bench.db'}"
+    keys = {"alice": create_key(url, "alice", team="lab-a"), "carol": create_key(url, "carol", team="lab-a"),
+            "bob": create_key(url, "bob", team="lab-b"), "ops": create_key(url, "ops", admin=True)}
+    proc, base = start_server(url, "--workers", "1", max_queued_per_key="40")
+    yield {"base": base, "keys": keys, "url": url, "proc": proc}
+    stop_server(proc)
+
+
+def client(server, who: str) -> httpx.Client:
+    return httpx.Client(base_url=server["base"], headers={"Authorization": f"Bearer {server['keys'][who]}"},
+                        timeout=30)
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process, MB."""
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError("no VmRSS")
+
+
+def npy_entry(archive: zipfile.ZipFile, name: str, header_shape: tuple, data: bytes) -> None:
+    """An .npy entry whose header declares ``header_shape`` float64 values, whatever ``data`` holds."""
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False, "shape": header_shape})
+    archive.writestr(f"{name}.npy", buffer.getvalue() + data)
+
+
+def test_a_zip_bomb_and_a_lying_header_are_refused_before_they_cost_memory(server):
+    bomb = io.BytesIO()
+    with zipfile.ZipFile(bomb, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        npy_entry(archive, "acc", (40_000_000,), bytes(320_000_000))  # 320 MB of zeros in a few hundred kB
+    liar = io.BytesIO()
+    with zipfile.ZipFile(liar, "w") as archive:
+        npy_entry(archive, "time", (2**40,), bytes(800))
+    params = {"format": "npz", "bearing": "6205", "speed_hz": 30, "sample_rate": 20000}
+    before = rss_mb(server["proc"].pid)
+    with client(server, "alice") as c:
+        for upload, reason in ((bomb.getvalue(), "the limit is 160000000"), (liar.getvalue(), "header declares"),
+                               (b"PK\x03\x04 not really a zip", "not an NPZ"), (b"RIFF\x10\x00\x00\x00WAVEfmt ", None)):
+            fmt = "wav" if upload.startswith(b"RIFF") else "npz"
+            refused = c.post("/v1/analyses", params={**params, "format": fmt}, content=upload)
+            assert refused.status_code == 422, refused.text
+            assert refused.json()["errors"][0]["field"] == "body"
+            assert reason is None or reason in refused.json()["detail"], refused.json()
+        assert c.get("/v1/jobs").json()["jobs"] == []
+    assert rss_mb(server["proc"].pid) - before < 50
+
+
+def test_a_body_over_the_limit_is_refused_as_it_arrives(server):
+    def chunks():
+        for _ in range(300):  # 300 MB, chunked: no Content-Length to refuse it by
+            yield b" " * 1_000_000
+
+    before = rss_mb(server["proc"].pid)
+    with client(server, "alice") as c:
+        refused = c.post("/v1/jobs", content=chunks(), headers={"content-type": "application/json"})
+        assert refused.status_code == 413
+        upload = c.post("/v1/analyses", params={"format": "csv", "bearing": "6205", "speed_hz": 30},
+                        content=chunks(), headers={"content-type": "text/csv"})
+        assert upload.status_code == 413
+    assert rss_mb(server["proc"].pid) - before < 50
+
+
+def test_a_sweep_of_a_trillion_members_is_refused_from_its_axes(server):
+    sweep = {"base": SHORT, "parameters": [{"path": p, "range": {"start": 1, "stop": 2, "num": 10_000}}
+                                           for p in ("operation.speed_hz", "operation.load_n", "bearing.clearance")]}
+    before = rss_mb(server["proc"].pid)
+    with client(server, "alice") as c:
+        refused = c.post("/v1/sweeps", json=sweep)
+        assert refused.status_code == 422 and "1000000000000 members" in refused.json()["detail"]
+        # Sweeps and analyses count against the key's queue cap (40 here) as jobs do.
+        waiting = {"base": {**SHORT, "simulation": {"duration": 30, "sample_rate": 1000}}, "repetitions": 30,
+                   "parameters": [{"path": "operation.speed_hz", "values": [10]}]}
+        first = c.post("/v1/sweeps", json=waiting)
+        assert first.status_code == 202
+        assert c.post("/v1/sweeps", json=waiting).status_code == 429
+        for _ in range(10):
+            assert c.post("/v1/jobs", json={"scenario": SHORT, "cache": False}).status_code == 202
+        assert c.post("/v1/jobs", json={"scenario": SHORT, "cache": False}).status_code == 429
+        assert c.post("/v1/analyses", params={"format": "csv", "bearing": "6205", "speed_hz": 30,
+                                              "sample_rate": 20000}, content=b"1\n2\n" * 2000).status_code == 429
+        with client(server, "carol") as carol:  # the cap is per key, not per team
+            assert carol.post("/v1/jobs", json={"scenario": SHORT, "cache": False}).status_code == 202
+        assert c.post(f"/v1/sweeps/{first.json()['id']}/cancel").status_code == 200
+        for job in c.get("/v1/jobs", params={"status": "queued", "limit": 500}).json()["jobs"]:
+            c.post(f"/v1/jobs/{job['id']}/cancel")
+    assert rss_mb(server["proc"].pid) - before < 50
+
+
+@pytest.mark.parametrize("body, status, field", [
+    (b"[" * 5000 + b"]" * 5000, 400, "body"),
+    (b"", 422, "body"),
+    (b"[1, 2]", 422, "body"),
+    (b'{"scenario": {"name": "a\\u0000b"}}', 422, "body"),
+    (b"{}", 422, "scenario"),
+])
+def test_malformed_json_bodies_are_problems_not_500s(server, body, status, field):
+    with client(server, "alice") as c:
+        refused = c.post("/v1/jobs", content=body, headers={"content-type": "application/json"})
+        assert refused.status_code == status, refused.text
+        assert refused.headers["content-type"] == "application/problem+json"
+        assert field in [e["field"] for e in refused.json()["errors"]]
+        swept = c.post("/v1/sweeps", content=body.replace(b"scenario", b"base"),
+                       headers={"content-type": "application/json"})
+        assert swept.status_code in (400, 422), swept.text
+
+
+def test_what_a_worker_would_refuse_is_refused_at_submission(server):
+    csv = b"time,acc\n" + b"".join(f"{i / 20000},{np.sin(i)}\n".encode() for i in range(5000))
+    with client(server, "alice") as c:
+        for params, field in (({"speed_hz": "inf"}, "speed_hz"), ({}, "speed_hz")):
+            refused = c.post("/v1/analyses", params={"format": "csv", "bearing": "6205", **params}, content=csv,
+                             headers={"content-type": "text/csv"})
+            assert refused.status_code == 422 and refused.json()["errors"][0]["field"] == field, refused.text
+        form = c.post("/v1/analyses", params={"format": "csv", "bearing": "6205", "speed_hz": 30}, content=csv,
+                      headers={"content-type": "application/x-www-form-urlencoded"})
+        assert form.status_code == 415  # what a cross-site form could send
+        assert c.post("/v1/jobs", json={"scenario": SHORT, "priority": 50}).json()["errors"][0]["field"] == "priority"
+        assert c.get("/v1/jobs", params={"tag": "a\x00b"}).status_code in (200, 400)  # never a 500
+        assert c.post("/v1/sweeps", json={"name": "x\x00y", "base": SHORT, "parameters": [
+            {"path": "operation.speed_hz", "values": [10]}]}).status_code == 422
+    with client(server, "ops") as ops:
+        job = ops.post("/v1/jobs", json={"scenario": SHORT, "priority": 50, "report": False})
+        assert job.status_code == 202  # an admin may
+        ops.post(f"/v1/jobs/{job.json()['id']}/cancel")
+
+
+def test_a_team_sees_only_its_own_work(server):
+    with client(server, "alice") as alice, client(server, "carol") as carol, client(server, "bob") as bob, \
+            client(server, "ops") as ops:
+        reported = {**SHORT, "simulation": {"duration": 1.0, "sample_rate": 20000}}  # long enough for a report
+        mine = alice.post("/v1/jobs", json={"scenario": reported, "tags": ["iso"]}).json()
+        assert wait_for(alice, mine["id"])["status"] == "succeeded"
+        sweep = alice.post("/v1/sweeps", json={"base": SHORT, "tags": ["iso"], "parameters": [
+            {"path": "operation.speed_hz", "values": [10, 12]}]}).json()
+        for route in ("", "/result", "/signals", "/report.pdf", "/figures/ses.png"):
+            assert bob.get(f"/v1/jobs/{mine['id']}{route}").status_code == 404, route
+            assert carol.get(f"/v1/jobs/{mine['id']}{route}").status_code == 200, route
+        for route in ("", "/jobs", "/report.pdf", "/dataset"):
+            assert bob.get(f"/v1/sweeps/{sweep['id']}{route}").status_code == 404, route
+        assert bob.post(f"/v1/sweeps/{sweep['id']}/cancel").status_code == 404
+        assert bob.get("/v1/jobs", params={"tag": "iso"}).json()["jobs"] == []
+        assert bob.get("/v1/datasets", params={"tag": "iso"}).status_code == 409  # nothing of his matches
+        assert {j["id"] for j in carol.get("/v1/jobs", params={"tag": "iso"}).json()["jobs"]} >= {mine["id"]}
+        assert ops.get(f"/v1/jobs/{mine['id']}").status_code == 200  # admins see every team
+        # The same scenario from another team is simulated again, not answered from lab-a's result.
+        again = bob.post("/v1/jobs", json={"scenario": reported}).json()
+        assert again["cached_from"] is None
+        assert carol.post("/v1/jobs", json={"scenario": reported}).json()["cached_from"] == mine["id"]
+        compare = bob.post("/v1/analyses", params={"format": "csv", "bearing": "6205", "speed_hz": 30,
+                                                   "sample_rate": 20000, "compare_with": mine["id"]},
+                           content=b"1\n2\n" * 2000, headers={"content-type": "text/csv"})
+        assert compare.status_code == 422 and compare.json()["errors"][0]["field"] == "compare_with"
+        assert carol.post(f"/v1/sweeps/{sweep['id']}/cancel").status_code == 200  # a teammate may
+
+
+def test_a_revoked_or_expired_key_is_refused(server):
+    url = server["url"]
+    expired = create_key(url, "temp", team="lab-a")
+    subprocess.run([sys.executable, "-m", "app.cli", "keys", "revoke", "temp", "--database-url", url], check=True,
+                   capture_output=True)
+    past = subprocess.run([sys.executable, "-m", "app.cli", "keys", "create", "old", "--expires", "2020-01-01",
+                           "--database-url", url], capture_output=True, text=True, check=True).stdout.strip()
+    for secret in (expired, past):
+        refused = httpx.get(f"{server['base']}/v1/jobs", headers={"Authorization": f"Bearer {secret}"})
+        assert refused.status_code == 401 and "revoked or expired" in refused.json()["detail"]
+    listed = subprocess.run([sys.executable, "-m", "app.cli", "keys", "list", "--database-url", url],
+                            capture_output=True, text=True, check=True).stdout
+    assert "revoked" in listed and "expired" in listed and "lab-b" in listed
+    bad = subprocess.run([sys.executable, "-m", "app.cli", "keys", "create", "x", "--team", "a b",
+                          "--database-url", url], capture_output=True, text=True)
+    assert bad.returncode == 2 and "team name" in bad.stderr
+
+
+def test_a_loopback_server_answers_its_own_names_only(tmp_path):
+    proc, base = start_server(f"sqlite:///{tmp_path / 'hosts.db'}", "--no-workers", "--no-auth")
+    try:
+        assert httpx.get(f"{base}/v1/jobs").status_code == 200
+        rebound = httpx.get(f"{base}/v1/jobs", headers={"Host": "attacker.example"})
+        assert rebound.status_code == 400
+        assert httpx.post(f"{base}/v1/jobs", content=json.dumps({"scenario": {}}),
+                          headers={"content-type": "text/plain"}).status_code == 415
+    finally:
+        stop_server(proc)
