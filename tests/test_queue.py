@@ -9,6 +9,7 @@ from sqlalchemy import inspect, select
 
 from app.jobs import queue
 from app.scenario import load_scenario
+from app.store import blobs
 from app.store.db import make_engine, session_factory
 from app.store.migrate import downgrade, upgrade
 from app.store.models import Artefact, Base, Job, Result
@@ -177,7 +178,7 @@ def test_completion_stores_result_and_artefacts_atomically_and_only_for_the_hold
     with factory() as session:
         done = session.get(Job, job.id)
         assert done.status == "succeeded" and done.progress == 1.0
-        assert session.get(Result, job.id).signals == b"npz"
+        assert blobs.signals_of(session, job.id) == b"npz"
         stored = session.scalar(select(Artefact).where(Artefact.job_id == job.id))
         assert stored.name == "report.pdf" and len(stored.etag) == 64
     # A second completion (a late duplicate) changes nothing.
@@ -212,3 +213,64 @@ def test_one_owner_s_backlog_does_not_starve_another_s_first_job(database):
     assert claimed == [backlog[0], late.id, backlog[1]]
     urgent, _ = queue.submit(database, SCENARIO, owner_id=a.id, team="t", priority=5, reuse=False)
     assert queue.claim(database, "w", 30).id == urgent.id  # priority still comes first
+
+
+def test_a_cached_result_shares_the_stored_signals_and_pruning_keeps_what_is_shared(database):
+    from datetime import timedelta
+
+    from sqlalchemy import func, update
+
+    from app.engine import ENGINE_VERSION
+    from app.jobs.retention import prune
+    from app.store.models import Blob
+
+    _, factory = database
+    first, _ = queue.submit(factory, SCENARIO, report=False)
+    queue.claim(factory, "w", 30)
+    signals = b"signals " * 10_000
+    assert queue.complete(factory, first.id, "w", summary={}, signals=signals, sample_rate=1.0,
+                          engine_version=ENGINE_VERSION)
+    copies = [queue.submit(factory, SCENARIO, report=False)[0] for _ in range(5)]
+    assert all(c.cached_from == first.id and c.status == "succeeded" for c in copies)
+    with factory() as session:
+        assert session.scalar(select(func.count()).select_from(Blob)) == 1  # one copy, six results
+        assert all(blobs.signals_of(session, c.id) == signals for c in copies)
+    with factory() as session, session.begin():  # the first job is old, its copies are not
+        session.execute(update(Job).where(Job.id == first.id).values(finished_at=Job.finished_at - timedelta(days=10)))
+    report = prune(factory, 5)
+    assert report.results == 1 and report.bytes == 0  # its signals are still named by the copies
+    with factory() as session:
+        assert blobs.signals_of(session, first.id) is None and blobs.signals_of(session, copies[0].id) == signals
+    with factory() as session, session.begin():
+        session.execute(update(Job).values(finished_at=Job.finished_at - timedelta(days=10)))
+    assert prune(factory, 5).bytes == len(signals)
+    with factory() as session:
+        assert session.scalar(select(func.count()).select_from(Blob)) == 0
+
+
+def test_the_blob_migration_moves_stored_signals_and_back(database_url):
+    from sqlalchemy import text
+
+    upgrade(database_url, "0006")
+    engine = make_engine(database_url)
+    with engine.begin() as connection:
+        for job_id, content in (("a" * 32, b"same"), ("b" * 32, b"same"), ("c" * 32, b"other")):
+            connection.execute(text("INSERT INTO jobs (id, status, priority, scenario, scenario_hash, tags, attempts, "
+                                    "max_attempts, progress, cancel_requested, created_at, kind, report, fair_rank) "
+                                    "VALUES (:id, 'succeeded', 0, '{}', 'h', '[]', 1, 3, 1.0, false, "
+                                    "CURRENT_TIMESTAMP, 'simulation', true, 0)"), {"id": job_id})
+            connection.execute(text("INSERT INTO results (job_id, summary, signals, sample_rate, engine_version, "
+                                    "created_at) VALUES (:id, '{}', :s, 1.0, '0', CURRENT_TIMESTAMP)"),
+                               {"id": job_id, "s": content})
+    engine.dispose()
+    upgrade(database_url)
+    factory = session_factory(make_engine(database_url))
+    with factory() as session:
+        assert [blobs.signals_of(session, j * 32) for j in "abc"] == [b"same", b"same", b"other"]
+        assert session.execute(text("SELECT count(*) FROM blobs")).scalar() == 2
+    downgrade(database_url, "0006")
+    engine = make_engine(database_url)
+    with engine.connect() as connection:
+        assert connection.execute(text("SELECT signals FROM results ORDER BY job_id")).scalars().all() == [
+            b"same", b"same", b"other"]
+    engine.dispose()

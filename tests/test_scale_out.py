@@ -126,7 +126,12 @@ def test_the_service_rides_out_a_postgresql_restart(tmp_path):
                 down = c.get(f"/v1/jobs/{ids[0]}")
                 assert down.status_code == 503 and down.headers["content-type"] == "application/problem+json"
                 assert "Retry-After" in down.headers and c.get("/healthz").status_code == 503
-                time.sleep(4)  # longer than the 3 s lease: running jobs' leases expire meanwhile
+                stopped = time.monotonic()
+                # The workers meet the outage (a claim, a heartbeat or a completion says so), and it
+                # lasts longer than the 3 s lease, so that running jobs' leases expire meanwhile.
+                log = Path(api.log_path)
+                wait_until(lambda: "database unavailable" in log.read_text(errors="replace")
+                           and time.monotonic() - stopped > 4, 120, "the workers to meet the outage")
                 server.start()
                 wait_until(lambda: c.get("/healthz").status_code == 200, 60, "the API to reconnect")
                 wait_until(lambda: statuses(c, ids)["succeeded"] == 12, 300, "all 12 jobs to succeed")
@@ -134,8 +139,6 @@ def test_the_service_rides_out_a_postgresql_restart(tmp_path):
             with factory() as session:
                 assert session.scalar(select(func.count()).select_from(Result).where(Result.job_id.in_(ids))) == 12
                 assert all(j.attempts <= 2 for j in session.scalars(select(Job).where(Job.id.in_(ids))))
-            # The outage was met and ridden out, not missed: the workers said so.
-            assert "database unavailable" in Path(api.log_path).read_text(errors="replace")
         finally:
             engine.dispose()
             stop_server(api)

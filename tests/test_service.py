@@ -315,6 +315,7 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
                 name, value = line.rsplit(" ", 1)
                 samples[name] = float(value)
         assert samples['bench_jobs{status="succeeded"}'] >= 1
+        assert samples['bench_storage_bytes{team="lab-a"}'] > 0  # alice's signals and report
         count = samples['bench_job_duration_seconds_count{status="succeeded"}']
         assert samples['bench_job_duration_seconds_bucket{status="succeeded",le="+Inf"}'] == count >= 1
         assert 0 < samples['bench_job_duration_seconds_sum{status="succeeded"}'] < 600 * count

@@ -69,7 +69,9 @@ class Receiver:
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('webhooks') / 'bench.db'}"
-    proc, base = start_server(url, "--workers", "1", "--no-auth", webhook_secret=SECRET, webhook_retry_seconds="0.5")
+    # The receivers here listen on loopback, which a lab's server refuses unless told otherwise.
+    proc, base = start_server(url, "--workers", "1", "--no-auth", webhook_secret=SECRET, webhook_retry_seconds="0.5",
+                              webhook_allow_private="1")
     yield base, url
     stop_server(proc)
 
@@ -122,3 +124,97 @@ def test_a_receiver_that_is_down_is_retried_and_the_job_does_not_wait_for_it(ser
         engine.dispose()
     assert [m["data"]["id"] for m in messages] == [job["id"]]
     assert callback().delivered_at is not None and callback().last_error is None
+
+
+class SlowReceiver(Receiver):
+    """Answers only once ``release`` is set (or after 60 s); records what the test needs."""
+
+    def __init__(self, port: int, answer: bytes = b""):
+        self.release = threading.Event()
+        self.sent = [0]
+        received, release, sent = self.received = [], self.release, self.sent
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self):
+                received.append((dict(self.headers), self.rfile.read(int(self.headers["content-length"]))))
+                release.wait(60)
+                self.send_response(200)
+                self.end_headers()
+                try:
+                    for _ in range(len(answer) // 65536):
+                        self.wfile.write(answer[:65536])
+                        sent[0] += 65536
+                except OSError:
+                    pass  # the sender hung up
+
+            def log_message(self, *args):
+                pass
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+
+def test_a_slow_receiver_delays_nobody_else_and_a_large_answer_is_not_read(service):
+    base, url = service
+    slow, quick = SlowReceiver(free_port()), Receiver(free_port())
+    big = SlowReceiver(free_port(), answer=bytes(400 * 65536))  # 26 MB, if anyone read it
+    big.release.set()
+    factory = session_factory(make_engine(url))
+    try:
+        with httpx.Client(base_url=base, timeout=60) as c:
+            def submit(hook: str, seed: int) -> dict:
+                scenario = {**SHORT, "simulation": {**SHORT["simulation"], "seed": seed}}
+                job = c.post("/v1/jobs", json={"scenario": scenario, "report": False, "callback_url": hook}).json()
+                assert wait_for(c, job["id"])["status"] == "succeeded"
+                return job
+
+            held = submit(f"http://127.0.0.1:{slow.server.server_port}/slow", 11)
+            deadline = time.monotonic() + 60
+            while not slow.received and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert slow.received  # its delivery is in flight, held by the receiver
+            other = submit(f"http://127.0.0.1:{quick.server.server_port}/quick", 12)
+            assert [m["data"]["id"] for m in quick.wait(1)] == [other["id"]]
+            with factory() as session:  # the slow one is still in flight: it held nobody up
+                assert session.scalar(select(Callback.attempts).where(Callback.subject_id == held["id"])) == 0
+            slow.release.set()
+            large = submit(f"http://127.0.0.1:{big.server.server_port}/big", 13)
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                shown = c.get(f"/v1/jobs/{large['id']}/deliveries").json()
+                if shown and shown[0]["delivered_at"]:
+                    break
+                time.sleep(0.2)
+            assert shown[0]["attempts"] == 1 and shown[0]["last_error"] is None
+            assert big.sent[0] < 8 * 1024 * 1024  # the sender hung up after a few bytes
+    finally:
+        slow.release.set()
+        for r in (slow, quick, big):
+            r.close()
+
+
+def test_callbacks_to_internal_addresses_are_refused(tmp_path):
+    from app.webhooks.addresses import CheckedTransport
+
+    proc, base = start_server(f"sqlite:///{tmp_path / 'ssrf.db'}", "--no-workers", "--no-auth", webhook_secret=SECRET)
+    try:
+        with httpx.Client(base_url=base, timeout=60) as c:
+            for hook in ("http://127.0.0.1:5432/", "http://169.254.169.254/latest/meta-data", "http://[::1]/",
+                         "http://2130706433/", "http://10.1.2.3/", "http://localhost:8000/", "http://0.0.0.0/",
+                         "http://[::ffff:127.0.0.1]/", "ftp://example.org/", "http://user:pw@example.org/"):
+                refused = c.post("/v1/jobs", json={"scenario": SHORT, "callback_url": hook})
+                assert refused.status_code == 422, hook
+                assert refused.json()["errors"][0]["field"] == "callback_url", hook
+            assert c.get("/v1/jobs").json()["jobs"] == []
+    finally:
+        stop_server(proc)
+    # At connect time too: a name that resolves to loopback by then is not connected to.
+    receiver = Receiver(free_port())
+    try:
+        with httpx.Client(transport=CheckedTransport(5.0)) as client, pytest.raises(httpx.ConnectError) as refused:
+            client.post(f"http://localhost:{receiver.server.server_port}/x", content=b"{}")
+        assert "loopback" in str(refused.value) and receiver.received == []
+        with httpx.Client(transport=CheckedTransport(5.0, allow_private=True)) as client:
+            assert client.post(f"http://localhost:{receiver.server.server_port}/x", content=b"{}").status_code == 204
+    finally:
+        receiver.close()

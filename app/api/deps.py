@@ -16,6 +16,7 @@ from app.auth.keys import find_key
 from app.jobs import queue
 from app.scenario.catalog import lookup_bearing
 from app.store.models import Job
+from app.webhooks.addresses import url_refusal
 
 Factory = sessionmaker[Session]
 
@@ -149,9 +150,18 @@ def admit(factory: Factory, caller: Caller, settings, jobs: int, priority: int =
                            f"{settings.max_queued_per_key}", headers={"Retry-After": "10"})
 
 
-def refuse_callback_without_secret(callback_url: str | None, settings) -> None:
-    if callback_url and not settings.webhook_secret:
+def check_callback(callback_url: str | None, settings) -> None:
+    """Refuse a callback URL this server will not call (422): callbacks are off without a secret,
+    and go to public addresses only (resolved now, and again when sent; docs/security.md).  It
+    resolves a name: call it off the event loop."""
+    if not callback_url:
+        return
+    message = None
+    if not settings.webhook_secret:
         message = "this server signs no webhooks (BENCH_WEBHOOK_SECRET is unset): callbacks are off"
+    else:
+        message = url_refusal(callback_url, settings.webhook_allow_private)
+    if message:
         raise Problem(422, f"callback_url: {message}", [{"field": "callback_url", "message": message}])
 
 

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
 from app.views import JobView, SweepView, UtcDateTime
 from app.webhooks import CallbackUrl
 
-__all__ = ["JobPage", "JobRequest", "JobView", "SweepMemberView", "SweepView", "WorkerView"]
+__all__ = ["DeliveryView", "JobPage", "JobRequest", "JobView", "SweepMemberView", "SweepView", "WorkerView"]
 
 
 class JobRequest(BaseModel):
@@ -47,3 +47,21 @@ class SweepMemberView(BaseModel):
     repetition: int
     values: dict
     job: JobView
+
+
+class DeliveryView(BaseModel):
+    """One completion webhook of a job or sweep, and how its delivery went."""
+
+    id: str = Field(description="the webhook-id header of every attempt")
+    url: str
+    attempts: int
+    delivered_at: UtcDateTime | None = Field(description="when a receiver answered 2xx")
+    next_attempt_at: UtcDateTime | None = Field(description="the next retry, if it is not delivered yet")
+    gave_up_at: UtcDateTime | None = Field(description="after the last attempt failed")
+    last_error: str | None = Field(description="the last failure: HTTP status, timeout, refused address")
+
+    @classmethod
+    def of(cls, callback) -> DeliveryView:
+        return cls(id=callback.id, url=callback.url, attempts=callback.attempts, delivered_at=callback.delivered_at,
+                   next_attempt_at=callback.next_attempt_at, gave_up_at=callback.gave_up_at,
+                   last_error=callback.last_error)

@@ -1,9 +1,10 @@
 """The result cache: a job whose scenario was simulated before reuses that result.
 
 Same canonical scenario (seed included: ``scenario_hash``), same team, same engine version, signals
-not pruned, and a report if this job wants one: the result and artefacts are copied inside the database
-(``INSERT ... SELECT``, no blob passes through Python); the queue then makes the job succeeded at
-birth, with ``cached_from`` naming the job that ran the simulation.
+not and a report if this job wants one: the result row is copied and names the same stored
+signals (content-addressed, ``app.store.blobs``: never a second copy), the artefacts are copied inside
+the database (``INSERT ... SELECT``, no blob passes through Python); the queue then makes the job
+succeeded at birth, with ``cached_from`` naming the job that ran the simulation.
 """
 
 from __future__ import annotations
@@ -30,8 +31,8 @@ def reuse(session: Session, job: Job, engine_version: str, now) -> str | None:
     if source is None:
         return None
     session.execute(insert(Result).from_select(
-        ["job_id", "summary", "signals", "sample_rate", "engine_version", "created_at", "pruned_at"],
-        select(literal(job.id), Result.summary, Result.signals, Result.sample_rate, Result.engine_version,
+        ["job_id", "summary", "signals_digest", "sample_rate", "engine_version", "created_at", "pruned_at"],
+        select(literal(job.id), Result.summary, Result.signals_digest, Result.sample_rate, Result.engine_version,
                literal(now), null()).where(Result.job_id == source.id)))
     if job.report:
         session.execute(insert(Artefact).from_select(

@@ -75,15 +75,17 @@ def stored_reference(factory, job_id: str, with_signals: bool = True):
     None.  ``with_signals=False`` only checks (the API does, before queueing): signals None."""
     from sqlalchemy import select
 
+    from app.store import blobs
     from app.store.models import Job, Result
 
-    columns = [Job.kind, Job.scenario, Result.summary, Result.pruned_at] + ([Result.signals] if with_signals else [])
+    columns = [Job.kind, Job.scenario, Result.summary, Result.pruned_at]
     with factory() as session:  # a result exists only for a succeeded job
         row = session.execute(select(*columns).join(Result, Result.job_id == Job.id).where(Job.id == job_id)).first()
-    if row is None or row.kind != "simulation" or row.pruned_at is not None:
-        return None
+        if row is None or row.kind != "simulation" or row.pruned_at is not None:
+            return None
+        stored = blobs.signals_of(session, job_id) if with_signals else None
     summary = json.loads(row.summary)
     if "analysis" not in summary:
         return None
     name = json.loads(row.scenario).get("name") or "simulation"
-    return (row.signals if with_signals else None), summary, f"simulated: {name} (job {job_id[:8]})"
+    return stored, summary, f"simulated: {name} (job {job_id[:8]})"

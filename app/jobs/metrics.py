@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app import __version__
 from app.jobs.registry import worker_state
 from app.store.db import utcnow
-from app.store.models import Job, Worker
+from app.store.models import Artefact, Blob, Job, Result, Worker
 from app.store.status import JobStatus
 
 DURATION_BUCKETS = (0.5, 1, 2, 5, 10, 30, 60, 120, 300, 600, 1800, 3600)  # s
@@ -63,6 +63,13 @@ def collect(factory: sessionmaker[Session], lease_seconds: float) -> str:
                    *[func.sum(case((duration <= b, 1), else_=0)) for b in DURATION_BUCKETS])
             .where(finished).group_by(Job.status)).all()
         workers = list(session.scalars(select(Worker).where(Worker.stopped_at.is_(None)).order_by(Worker.id)))
+        # Per team: each stored signals file once however many of its results name it, and the artefacts.
+        named = select(Job.team, Blob.digest, Blob.size).join(Result, Result.job_id == Job.id) \
+            .join(Blob, Blob.digest == Result.signals_digest).distinct().subquery()
+        storage = dict(session.execute(select(named.c.team, func.sum(named.c.size)).group_by(named.c.team)).all())
+        for team, size in session.execute(select(Job.team, func.sum(func.length(Artefact.content)))
+                                          .join(Artefact, Artefact.job_id == Job.id).group_by(Job.team)).all():
+            storage[team] = storage.get(team, 0) + (size or 0)
 
     out.family("bench_info", "gauge", "Version of the service answering the scrape.")
     out.sample("bench_info", 1, version=__version__)
@@ -71,6 +78,11 @@ def collect(factory: sessionmaker[Session], lease_seconds: float) -> str:
         out.sample("bench_jobs", counts.get(status, 0), status=status.value)
     out.family("bench_oldest_queued_job_age_seconds", "gauge", "Time the oldest queued job has waited, s (0: none).")
     out.sample("bench_oldest_queued_job_age_seconds", (now - oldest).total_seconds() if oldest else 0.0)
+
+    out.family("bench_storage_bytes", "gauge", "Stored signals and artefacts by team (signals shared by cached "
+               "results counted once; team \"\": the local user's).")
+    for team, size in sorted(storage.items(), key=lambda item: item[0] or ""):
+        out.sample("bench_storage_bytes", size or 0, team=team or "")
 
     out.family("bench_job_duration_seconds", "histogram", "Run time of finished jobs (claim to finish), s.")
     for status, count, total, *buckets in histogram:

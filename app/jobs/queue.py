@@ -23,6 +23,7 @@ from sqlalchemy.orm import Session, sessionmaker, undefer
 from app.jobs import cache
 from app.scenario.models import Scenario
 from app.jobs.output import ArtefactData
+from app.store import blobs
 from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Callback, Job, Result
 from app.store.status import DEFAULT_MAX_ATTEMPTS, UNFINISHED, JobStatus
@@ -238,8 +239,8 @@ class _LostJob(Exception):
 
 def _store_result(session, job_id, summary, signals, sample_rate, engine_version, artefacts) -> None:
     now = utcnow()
-    session.add(Result(job_id=job_id, summary=json.dumps(summary), signals=signals, sample_rate=sample_rate,
-                       engine_version=engine_version, created_at=now))
+    session.add(Result(job_id=job_id, summary=json.dumps(summary), signals_digest=blobs.put(session, signals),
+                       sample_rate=sample_rate, engine_version=engine_version, created_at=now))
     for a in artefacts:
         session.add(Artefact(job_id=job_id, name=a.name, media_type=a.media_type, content=a.content,
                              etag=hashlib.sha256(a.content).hexdigest(), created_at=now))

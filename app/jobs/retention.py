@@ -13,7 +13,8 @@ from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.store.db import transaction, utcnow
-from app.store.models import Artefact, Job, Result
+from app.store import blobs
+from app.store.models import Artefact, Blob, Job, Result
 
 
 @dataclass(frozen=True)
@@ -32,10 +33,14 @@ def prune(factory: sessionmaker[Session], older_than_days: float, dry_run: bool 
     with transaction(factory) as session:
         targets = Result.job_id.in_(old) & Result.pruned_at.is_(None)
         count = session.scalar(select(func.count()).select_from(Result).where(targets))
-        signal_bytes = session.scalar(select(func.coalesce(func.sum(func.length(Result.signals)), 0)).where(targets))
+        # Signals shared with a result that stays are not freed: count the blobs no other result names.
+        kept = select(Result.signals_digest).where(~targets, Result.signals_digest.is_not(None))
+        freed = Blob.digest.in_(select(Result.signals_digest).where(targets)) & Blob.digest.not_in(kept)
+        signal_bytes = session.scalar(select(func.coalesce(func.sum(Blob.size), 0)).where(freed))
         artefact_bytes = session.scalar(select(func.coalesce(func.sum(func.length(Artefact.content)), 0))
                                         .where(Artefact.job_id.in_(old)))
         if not dry_run:
             session.execute(delete(Artefact).where(Artefact.job_id.in_(old)))
-            session.execute(update(Result).where(targets).values(signals=None, pruned_at=utcnow()))
+            session.execute(update(Result).where(targets).values(signals_digest=None, pruned_at=utcnow()))
+            blobs.delete_unreferenced(session)
     return PruneReport(results=count, bytes=int(signal_bytes) + int(artefact_bytes), cutoff=cutoff)

@@ -60,7 +60,8 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_don
                 alive = queue.heartbeat(factory, job.id, worker_id, context.progress, settings.lease_seconds)
                 registry.seen(factory, worker_id, job.id, jobs_done)
             except Exception as exc:  # a database hiccup: try again at the next beat
-                log.warning("heartbeat of job %s failed: %s", job.id, str(exc).splitlines()[0][:200],
+                what = "database unavailable" if isinstance(exc, DATABASE_UNAVAILABLE) else "failed"
+                log.warning("heartbeat of job %s: %s (%s)", job.id, what, str(exc).splitlines()[0][:200],
                             extra={"job_id": job.id, "worker_id": worker_id})
                 continue
             if not alive:
@@ -198,7 +199,8 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
         # A thread: sending waits on the network, never on a worker.
         threading.Thread(target=sender_loop, name="webhooks", daemon=True,
                          args=(database_url, settings.webhook_secret, settings.webhook_retry_seconds,
-                               lambda: stopping["flag"])).start()
+                               lambda: stopping["flag"]),
+                         kwargs={"allow_private": settings.webhook_allow_private}).start()
     procs: list[multiprocessing.Process] = []
     next_housekeeping = 0.0
     while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too

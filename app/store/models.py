@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 
 from sqlalchemy import (
-    Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint, text, true,
+    BigInteger, Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, Text, UniqueConstraint, text, true,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -80,11 +80,25 @@ class Result(Base):
 
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
     summary: Mapped[str] = mapped_column(Text)  # JSON: provenance, frequencies, metrics, diagnosis
-    signals: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)  # compressed NPZ, float32; None once pruned
+    # The signals file (app.signals, float32) by its SHA-256 in ``blobs``: identical results (the
+    # result cache) share one copy.  None once pruned.
+    signals_digest: Mapped[str | None] = mapped_column(ForeignKey("blobs.digest"), nullable=True, index=True)
     sample_rate: Mapped[float] = mapped_column(Float)
     engine_version: Mapped[str] = mapped_column(String(32))
     created_at: Mapped[datetime] = mapped_column(DateTime())
     pruned_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)  # signals and artefacts deleted
+
+
+class Blob(Base):
+    """Stored bytes by their SHA-256: written once, shared by every row that names the digest,
+    deleted when none does any more (retention)."""
+
+    __tablename__ = "blobs"
+
+    digest: Mapped[str] = mapped_column(String(64), primary_key=True)
+    content: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    size: Mapped[int] = mapped_column(BigInteger)
+    created_at: Mapped[datetime] = mapped_column(DateTime())
 
 
 class Artefact(Base):

@@ -16,6 +16,7 @@ from app import signals
 from app.jobs import queue
 from app.scenario.limits import ScenarioLimits
 from app.scenario.models import Scenario
+from app.store import blobs
 from app.store.db import transaction, utcnow
 from app.store.models import Job, Result, Sweep, SweepMember
 from app.store.status import FINISHED, JobStatus
@@ -139,7 +140,7 @@ def stored_rows(factory, entries: list[tuple], channels: list[str] | None):
     values); each member's signals are read from the database only when its row is written."""
     def signals_of(job_id: str) -> dict[str, np.ndarray]:
         with factory() as session:
-            blob = session.scalar(select(Result.signals).where(Result.job_id == job_id))
+            blob = blobs.signals_of(session, job_id)
         if blob is None:
             raise DatasetError(f"the signals of job {job_id} were pruned by the retention policy")
         return signals.read(blob).channels

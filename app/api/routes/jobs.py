@@ -12,17 +12,19 @@ from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import select
 
 from app.api.deps import (
-    Caller, Factory, JobFilter, admit, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
+    Caller, Factory, JobFilter, admit, check_callback, get_caller, get_factory, read_json_body,
 )
 from app.api.problems import Problem, checked, documented, validated
-from app.api.schemas import JobPage, JobRequest, JobView
+from app.api.schemas import DeliveryView, JobPage, JobRequest, JobView
 from app import signals
 from app.core.config import get_settings
 from app.jobs import queue
 from app.scenario.limits import ScenarioLimits, check_limits
 from app.scenario.models import Scenario
+from app.store import blobs
 from app.store.models import Artefact, Job, Result
 from app.store.status import JobStatus
+from app.webhooks import delivery
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=documented(401, 503))
 
@@ -46,7 +48,7 @@ async def submit_job(request: Request, response: Response, factory: Factory = De
     settings = get_settings()
     raw = await read_json_body(request, settings)
     payload = validated(JobRequest, raw)
-    refuse_callback_without_secret(payload.callback_url, settings)
+    await run_in_threadpool(check_callback, payload.callback_url, settings)
     scenario = validated(Scenario, payload.scenario, ("scenario",))
     checked(check_limits, scenario, ScenarioLimits.of(settings), prefix=("scenario",))
     # The database calls block (SQLite's lock may be held): off the event loop.
@@ -138,7 +140,7 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
                 format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
     _unpruned(_result(factory, job_id, caller))
     with factory() as session:
-        blob = session.scalar(select(Result.signals).where(Result.job_id == job_id))
+        blob = blobs.signals_of(session, job_id)
     wanted = None if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
     try:
         stored = signals.read(blob, wanted)
@@ -202,3 +204,11 @@ def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
 def get_figure(job_id: str, name: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
                if_none_match: str | None = Header(None)) -> Response:
     return _artefact(factory, job_id, caller, f"{name}.png", if_none_match)
+
+
+@router.get("/{job_id}/deliveries", response_model=list[DeliveryView], summary="The job's completion webhook "
+            "and how its delivery went", responses=documented(404))
+def get_deliveries(job_id: str, factory: Factory = Depends(get_factory),
+                   caller: Caller = Depends(get_caller)) -> list[DeliveryView]:
+    _job(factory, job_id, caller)
+    return [DeliveryView.of(c) for c in delivery.deliveries(factory, "job", job_id)]

@@ -14,10 +14,10 @@ from sqlalchemy import select
 from starlette.background import BackgroundTask
 
 from app.api.deps import (
-    Caller, Factory, JobFilter, admit, get_caller, get_factory, read_json_body, refuse_callback_without_secret,
+    Caller, Factory, JobFilter, admit, check_callback, get_caller, get_factory, read_json_body,
 )
 from app.api.problems import Problem, documented, validated
-from app.api.schemas import JobView, SweepMemberView, SweepView
+from app.api.schemas import DeliveryView, JobView, SweepMemberView, SweepView
 from app.core.config import get_settings
 from app.jobs import queue
 from app.scenario.limits import ScenarioLimits
@@ -25,6 +25,7 @@ from app.store.status import UNFINISHED, JobStatus
 from app.sweeps import service
 from app.sweeps.dataset import DatasetError, write_dataset
 from app.sweeps.models import SweepInvalid, SweepRequest, check_size
+from app.webhooks import delivery
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"], responses=documented(401, 503))
 datasets = APIRouter(prefix="/v1/datasets", tags=["sweeps"], responses=documented(401, 503))
@@ -49,7 +50,7 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
     settings = get_settings()
     raw = await read_json_body(request, settings)
     sweep_request = validated(SweepRequest, raw)
-    refuse_callback_without_secret(sweep_request.callback_url, settings)
+    await run_in_threadpool(check_callback, sweep_request.callback_url, settings)
     try:
         members = check_size(sweep_request, settings.max_sweep_members)
         await run_in_threadpool(admit, factory, caller, settings, members, sweep_request.priority)
@@ -74,6 +75,14 @@ def cancel_sweep(sweep_id: str, factory: Factory = Depends(get_factory),
     _status(factory, sweep_id, caller)  # any member of the team may cancel it (docs/security.md)
     service.cancel(factory, sweep_id)
     return SweepView.of(service.get(factory, sweep_id))
+
+
+@router.get("/{sweep_id}/deliveries", response_model=list[DeliveryView], summary="The sweep's completion webhook "
+            "and how its delivery went", responses=documented(404))
+def sweep_deliveries(sweep_id: str, factory: Factory = Depends(get_factory),
+                     caller: Caller = Depends(get_caller)) -> list[DeliveryView]:
+    _status(factory, sweep_id, caller)
+    return [DeliveryView.of(c) for c in delivery.deliveries(factory, "sweep", sweep_id)]
 
 
 @router.get("/{sweep_id}/jobs", response_model=list[SweepMemberView], summary="The members, in design order",
