@@ -136,7 +136,7 @@ def cmd_analyze(args: argparse.Namespace) -> None:
         omega = signal.omega if args.speed_hz is None else None
         analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
                            pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
-                           speed_hz=args.speed_hz, omega=omega, band=band, prewhitening=args.prewhiten,
+                           speed_hz=args.speed_hz, omega=omega, band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"),
                            noise_floor=args.noise_floor)
     except AnalysisError as exc:
         raise CliError(str(exc)) from None
@@ -457,7 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     band = p.add_mutually_exclusive_group()
     band.add_argument("--band", type=float, nargs=2, metavar=("LOW", "HIGH"), help="demodulation band, Hz")
     band.add_argument("--full-band", action="store_true", help="demodulate the whole band (no kurtogram)")
-    p.add_argument("--prewhiten", action="store_true", help="cepstral pre-whitening first")
+    p.add_argument("--prewhiten", nargs="?", choices=("auto", "on", "off"), default="auto", const="on",
+                   help="cepstral pre-whitening first: on, off, or auto (default: when discrete components "
+                        "dominate the spectrum)")
     p.add_argument("--noise-floor", type=float, default=DEFAULT_NOISE_FLOOR,
                    help=f"sensor noise RMS in the signal's unit (default {DEFAULT_NOISE_FLOOR:g}, about 1 mg in m/s^2)")
     p.add_argument("--unit", default="m/s^2", help="unit of the signal, for the report (default m/s^2)")

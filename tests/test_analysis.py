@@ -139,3 +139,48 @@ def test_prewhitening_flattens_the_spectrum_and_bandpass_keeps_the_band():
     tone = np.sin(2 * np.pi * 1000 * t)
     assert np.std(bandpass(tone, 10000, (800, 1200))) == pytest.approx(np.std(tone), rel=0.01)
     assert np.std(bandpass(tone, 10000, (2000, 3000))) < 0.01 * np.std(tone)
+
+
+def example_analysis(name: str, **noise):
+    import json
+    from pathlib import Path
+
+    scenario = json.loads((Path(__file__).resolve().parent.parent / "examples" / f"{name}.json").read_text())
+    if noise:
+        scenario["noise"] = noise
+    return analyze_result(simulate(scenario))
+
+
+@pytest.mark.parametrize("name, label, other", [("case_a_outer", "outer race", "BPFI"),
+                                                ("case_a_inner", "inner race", "BPFO"),
+                                                ("case_a_ball", "ball", "BPFO")])
+def test_a_textbook_case_is_confident_and_another_family_is_not_reported_from_its_residue(name, label, other):
+    a = example_analysis(name)
+    assert a.diagnosis.label == label and a.diagnosis.confidence >= 0.9, a.diagnosis
+    assert a.family(other).n_detected <= 1, [(line.found, line.amplitude) for line in a.family(other).harmonics]
+    assert sum(a.diagnosis.probabilities.values()) == pytest.approx(1, abs=1e-3)
+    # No spectral line is evidence for two families.
+    claimed = [(round(line.found, 6), f.name) for f in a.families for line in f.lines if line.detected]
+    assert len({frequency for frequency, _ in claimed}) == len(claimed)
+
+
+@pytest.mark.parametrize("snr", [0.0, -5.0])
+def test_an_outer_race_fault_in_noise_is_not_called_healthy(snr):
+    # Kurtosis falls with noise while the envelope lines remain: the diagnosis follows the lines.
+    a = example_analysis("cwru_like_outer", snr_db=snr, channels=["acc_sensor"])
+    assert a.diagnosis.label == "outer race", a.diagnosis
+    assert a.diagnosis.probabilities["healthy"] < 0.1
+
+
+def test_a_strong_discrete_tone_is_separated_before_the_envelope():
+    result = simulated("inner", "6205", 29.95, noise=10.0)
+    x = result["acc_sensor"].astype(float)
+    t = result["time"]
+    masked = x + 5 * np.std(x) * np.sin(2 * np.pi * 23.3 * 29.95 * t)
+    b = lookup_bearing("6205")
+    a = analyze(masked, result.sample_rate, n_balls=b.n_balls, ball_diameter=b.ball_diameter,
+                pitch_diameter=b.pitch_diameter, speed_hz=29.95)
+    assert a.diagnosis.label == "inner race", a.diagnosis
+    plain = analyze(x, result.sample_rate, n_balls=b.n_balls, ball_diameter=b.ball_diameter,
+                    pitch_diameter=b.pitch_diameter, speed_hz=29.95)
+    assert not plain.prewhitened  # a signal without a dominant tone is not whitened

@@ -59,3 +59,14 @@ def test_healthy_bearing_rests_at_the_static_solution(load):
     assert deflection == pytest.approx(expected[1] - expected[3], rel=0.01)
     # Varying compliance moves the shaft a little as the balls roll, never far.
     assert np.ptp(r["ys"] - r["yp"]) < 0.05 * abs(expected[1] - expected[3])
+
+
+def test_the_equilibrium_is_found_with_a_ball_spall_on_its_edge_in_the_load_zone():
+    # Powell's method stalls on this one (the spall's edge puts a kink in the contact force);
+    # the fallback finds it.
+    scenario = {"defects": [{"location": "ball"}], "bearing": {"slip": {"mode": "random"}},
+                "operation": {"mode": "prescribed", "speed_hz": 33.2, "load_n": -18842.45, "cage_angle_deg": "random"},
+                "simulation": {"duration": 0.02, "sample_rate": 20000, "seed": 723327596}, "outputs": ["ys", "yp"]}
+    result = simulate(scenario)
+    # At rest under 18.8 kN the shaft sits about 22 um below the pedestal, as for a healthy bearing.
+    assert 15e-6 < result["yp"][0] - result["ys"][0] < 30e-6

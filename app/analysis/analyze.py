@@ -9,7 +9,7 @@ import numpy as np
 
 from app.analysis.constants import DEFAULT_NOISE_FLOOR
 from app.analysis.envelope import bandpass, prewhiten, squared_envelope_spectrum
-from app.analysis.faults import Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families
+from app.analysis.faults import CALIBRATION, Calibration, Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families
 from app.analysis.kurtogram import Kurtogram, band_kurtosis, fast_kurtogram
 from app.analysis.metrics import SignalMetrics, signal_metrics
 from app.analysis.order import envelope_order_spectrum
@@ -47,7 +47,7 @@ class Analysis:
     diagnosis: Diagnosis
     metrics_raw: SignalMetrics
     metrics_band: SignalMetrics
-    prewhitened: bool
+    prewhitened: bool  # by request or, with prewhitening "auto", because discrete components dominated
     noise_floor: float
     tolerance: float  # relative half-width of the line search
     threshold_db: float  # a line's ratio to the local median to count as detected
@@ -78,6 +78,21 @@ class Analysis:
         }
 
 
+DISCRETE_SHARE = 0.5
+DISCRETE_PEAK = 100.0  # a bin this many times its block's median power is a discrete component
+
+
+def discrete_share(x: np.ndarray) -> float:
+    """The share of the signal's power in discrete spectral lines: bins above DISCRETE_PEAK times
+    the median power of their block (1/256 of the band), 0 to 1."""
+    power = np.abs(np.fft.rfft(x - np.mean(x))) ** 2
+    blocks = max(1, min(256, power.size // 64))
+    usable = power[: power.size // blocks * blocks].reshape(blocks, -1)
+    peaks = usable > DISCRETE_PEAK * np.median(usable, axis=1, keepdims=True)
+    total = usable.sum()
+    return float(usable[peaks].sum() / total) if total > 0 else 0.0
+
+
 def _check_signal(x, fs) -> np.ndarray:
     x = np.asarray(x, dtype=float).ravel()
     if fs is None or not np.isfinite(fs) or fs <= 0:
@@ -93,9 +108,9 @@ def _check_signal(x, fs) -> np.ndarray:
 
 def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pitch_diameter: float,
             contact_angle_deg: float = 0.0, speed_hz: float | None = None, omega: np.ndarray | None = None,
-            band: str | tuple[float, float] | None = "kurtogram", prewhitening: bool = False,
+            band: str | tuple[float, float] | None = "kurtogram", prewhitening: bool | str = "auto",
             harmonics: int = 5, tolerance: float = 0.02, threshold_db: float = 6.0,
-            noise_floor: float = DEFAULT_NOISE_FLOOR, min_kurtosis: float = 2.0,
+            noise_floor: float = DEFAULT_NOISE_FLOOR, calibration: Calibration = CALIBRATION,
             checkpoint: Callable[[], None] | None = None) -> Analysis:
     """Envelope analysis of a vibration signal of a rolling-element bearing.
 
@@ -108,14 +123,18 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     omega : shaft speed at every sample, rad/s (a varying speed switches to shaft orders)
     band : ``"kurtogram"`` (the band of largest spectral kurtosis), ``(low, high)`` Hz, or
         ``None``/``"full"`` for the whole band
-    prewhitening : cepstral pre-whitening before the band-pass
+    prewhitening : cepstral pre-whitening (discrete/random separation) before the band-pass:
+        True, False, or ``"auto"``: when discrete components (gear mesh, shaft harmonics) carry
+        more than DISCRETE_SHARE of the power (:func:`discrete_share`), the signal is analysed
+        with and without it and the more confident diagnosis kept (measured on the evaluation
+        set: whitening unmasks some signals and costs others their resonance band)
     harmonics, tolerance, threshold_db : family search, see :func:`evaluate_families`
     noise_floor : RMS of the white noise of the sensor, units of ``x`` (default 0.01: about
         1 mg, an industrial accelerometer, for signals in m/s^2).  Spectral kurtosis and SES
         lines are judged against it as well as against the signal's own floor, and a line must
         reach the noise's power in the band in the SES to count, so that a noise-free simulated
         signal is judged as a real sensor would see it; 0 disables it.
-    min_kurtosis : spectral kurtosis of the band below which no defect is diagnosed
+    calibration : the diagnosis' logistic model (:class:`~app.analysis.faults.Calibration`)
     checkpoint : called between the stages (and the kurtogram's levels); a job's stop check,
         which may raise to end the analysis
 
@@ -148,7 +167,21 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
                             f"cage frequency ({lowest:.3g} Hz): too short to resolve the fault families")
 
     check = checkpoint or (lambda: None)
-    signal = prewhiten(x) if prewhitening else x
+    # Whitened, then scaled back to the signal's RMS: the sensor noise floor stays in its unit.
+    if prewhitening == "auto":
+        if discrete_share(x) <= DISCRETE_SHARE:
+            prewhitening = False
+        else:
+            views = [analyze(x, fs, n_balls=n_balls, ball_diameter=ball_diameter, pitch_diameter=pitch_diameter,
+                             contact_angle_deg=contact_angle_deg, speed_hz=None if omega is not None else speed_hz,
+                             omega=omega, band=band, prewhitening=choice, harmonics=harmonics, tolerance=tolerance,
+                             threshold_db=threshold_db, noise_floor=noise_floor, calibration=calibration,
+                             checkpoint=checkpoint) for choice in (False, True)]
+            return max(views, key=lambda view: view.diagnosis.confidence)
+    signal = x
+    if prewhitening:  # whitened, then scaled back to the signal's RMS: the noise floor keeps its unit
+        white = prewhiten(x)
+        signal = white * (np.std(x) / np.std(white))
     check()
     kurtogram = None
     if band == "kurtogram":
@@ -184,15 +217,15 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     floor = 0.0 if noise_ses is None else float(np.median(noise_ses[1:]))
     band_noise_power = noise_floor**2 * (chosen[1] - chosen[0]) / (fs / 2)
     families = evaluate_families(spectrum_x, spectrum, fault_families(search, harmonics), tolerance,
-                                 threshold_db, floor, min_amplitude=band_noise_power)
+                                 threshold_db, floor, noise_power=band_noise_power)
     sk = kurtogram.max_kurtosis if kurtogram is not None else band_kurtosis(signal, fs, chosen, noise_floor)
     return Analysis(
         fs=fs, band=chosen, band_source=source, band_kurtosis=sk, kurtogram=kurtogram, speed_hz=speed_hz,
         speed_spread=spread, domain=domain, frequencies=search, spectrum_x=spectrum_x,
         spectrum=spectrum, families=families,
-        diagnosis=diagnose(families, sk, min_kurtosis=min_kurtosis, tolerance=tolerance),
+        diagnosis=diagnose(families, calibration),
         noise_floor=noise_floor, tolerance=tolerance, threshold_db=threshold_db,
-        metrics_raw=signal_metrics(x), metrics_band=signal_metrics(filtered), prewhitened=prewhitening,
+        metrics_raw=signal_metrics(x), metrics_band=signal_metrics(filtered), prewhitened=bool(prewhitening),
     )
 
 

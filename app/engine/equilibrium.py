@@ -48,8 +48,14 @@ def static_equilibrium(model: BearingModel, load: float, offsets, cos_off, sin_o
     net = load - ms * g
     guess_depth = (4.37 * abs(net) / (n_b * p[P_KB])) ** (2 / 3)
     guess = np.array([0.0, math.copysign(guess_depth, net)]) * scale
-    solution = root(residual, guess, method="hybr", options={"xtol": 1e-13})
-    if not solution.success or np.max(np.abs(residual(solution.x))) > 1e-6:
+    # Powell's hybrid method first; where a ball sits on a spall's edge the residual has a kink
+    # that stalls it (a 9-ball bearing at 18.8 kN, the spall in the load zone), and
+    # Levenberg-Marquardt from the same guess gets there.
+    for method, options in (("hybr", {"xtol": 1e-13}), ("lm", {"xtol": 1e-13, "ftol": 1e-13})):
+        solution = root(residual, guess, method=method, options=options)
+        if solution.success and np.max(np.abs(residual(solution.x))) <= 1e-6:
+            break
+    else:
         raise RuntimeError(f"static equilibrium not found: {solution.message}")
     u, v = solution.x / scale
     xs, ys, xp, yp = displacements(u, v)

@@ -8,6 +8,8 @@ import json
 import tempfile
 from pathlib import Path
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.analysis.constants import DEFAULT_NOISE_FLOOR
@@ -28,7 +30,8 @@ class AnalysisRequest(BaseModel):
     band_low: float | None = Field(None, gt=0, description="demodulation band, Hz (with band_high)")
     band_high: float | None = Field(None, gt=0)
     full_band: bool = False
-    prewhiten: bool = False
+    prewhiten: bool | Literal["auto"] = Field("auto", description="cepstral pre-whitening: true, false, or auto "
+                                              "(when discrete components dominate the spectrum)")
     noise_floor: float = Field(DEFAULT_NOISE_FLOOR, ge=0, description="sensor noise RMS in the signal's unit")
     unit: str = Field("m/s^2", max_length=20)
     name: str = Field("", max_length=200)

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 
 from app.analysis.analyze import Analysis
 from app.analysis.envelope import amplitude_spectrum
-from app.analysis.faults import exclusive_scores
+from app.analysis.faults import DEFECT_FAMILIES
 from app.reports.figures import (
     kurtogram_figure, operating_figure, ses_comparison_figure, ses_figure, spectrum_figure, time_trace_figure,
 )
@@ -145,17 +145,19 @@ def summary_page(report: ReportInput) -> Figure:
     _table(fig.add_axes((0.54, 0.53, 0.40, 0.15)), metric_rows, [0.4, 0.3, 0.3],
            header=[f"{report.channel} [{report.unit}]", "raw", "in band"])
 
-    scores = exclusive_scores(a.families, a.tolerance)
     fam_rows = []
+    probabilities = d.probabilities
     for fam in a.families:
         first = fam.harmonics[0] if fam.harmonics else None
+        label = DEFECT_FAMILIES.get(fam.name)
         fam_rows.append((fam.name, f"{fam.base:.3f}", f"{fam.n_detected}/{len(fam.harmonics)}",
                          f"{fam.n_sidebands_detected}" if fam.sideband_label else "-",
-                         f"{first.ratio_db:.1f}" if first else "-",
-                         f"{scores[fam.name]:.1f}" if fam.name in scores else "-"))
-    _table(fig.add_axes((0.06, 0.30, 0.88, 0.20)), fam_rows, [0.14, 0.16, 0.18, 0.16, 0.2, 0.16],
+                         f"{first.ratio_db:.1f}" if first and first.detected else "-",
+                         f"{fam.score:.2f}" if label else "-",
+                         f"{probabilities[label]:.2f}" if label in probabilities else "-"))
+    _table(fig.add_axes((0.06, 0.30, 0.88, 0.20)), fam_rows, [0.13, 0.14, 0.15, 0.13, 0.17, 0.13, 0.15],
            header=["family", f"base [{unit}]", "harmonics found", "sidebands", "1st line [dB]",
-                   "evidence [dB]"])
+                   "evidence", "probability"])
     band = a.band
     domain = (f"shaft orders (order tracking, speed spread {100 * a.speed_spread:.1f} %)"
               if a.domain == "order" else "frequency")
