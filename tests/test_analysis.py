@@ -104,7 +104,7 @@ def test_a_run_up_gives_sharp_order_lines_at_the_bpfo_order():
         (np.full(5000, np.nan), 1000.0, "NaN"),
         (np.ones(5000), 1000.0, "constant"),
         (np.random.default_rng(0).normal(size=5000), None, "sample rate"),
-        (np.random.default_rng(0).normal(size=2000), 10000.0, "shorter than three periods"),
+        (np.random.default_rng(0).normal(size=2000), 100000.0, "shorter than three periods"),
     ],
 )
 def test_bad_signals_are_refused_with_a_reason(signal, fs, message):

@@ -51,7 +51,7 @@ def test_png_figures_decode_with_the_expected_size_and_content(outer_result, tmp
     assert {p.stem for p in paths} == {"time", "operating", "spectrum", "kurtogram", "ses"}
     for path in paths:
         image = imread(path)
-        assert image.shape[:2] == (650, 1100), path.name
+        assert image.shape[:2] == (827, 1169), path.name  # A4 landscape at 100 dpi
         assert image[..., :3].std() > 0.02, path.name
     again = write_pngs(report_for_simulation(outer_result), tmp_path / "again")
     assert all(a.read_bytes() == b.read_bytes() for a, b in zip(sorted(paths), sorted(again)))
@@ -124,5 +124,69 @@ def test_the_report_states_the_search_the_analysis_used(outer_result, tmp_path):
     pdf = tmp_path / "custom.pdf"
     write_pdf(report_for_simulation(outer_result, "acc_sensor", analysis=analysis), pdf)
     text = subprocess.run(["pdftotext", "-l", "1", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
-    assert "line search ±3 %, detection 8 dB" in " ".join(text.split())
+    assert "line search ±3 %, a line detected 8 dB" in " ".join(text.split())
     assert analysis.summary()["tolerance"] == 0.03 and analysis.summary()["threshold_db"] == 8.0
+
+
+def page_sizes(pdf) -> set[str]:
+    info = subprocess.run(["pdfinfo", "-l", "100", str(pdf)], capture_output=True, text=True, check=True).stdout
+    return {line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("Page") and "size" in line}
+
+
+def text_outside(fig) -> list[str]:
+    """Every visible text of ``fig`` whose rendered box leaves the page."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    FigureCanvasAgg(fig).draw()  # as the PDF is laid out: constrained layout and all
+    page = fig.bbox
+    # Tick labels are drawn only for the ticks inside their axis' view (the others exist, unseen),
+    # and constrained layout keeps the drawn ones on the page.
+    ticks = {id(label) for ax in fig.axes for axis in (ax.xaxis, ax.yaxis)
+             for label in axis.get_ticklabels(which="both")}
+    out = []
+    for text in fig.findobj(Text):
+        if not text.get_visible() or not text.get_text().strip() or id(text) in ticks:
+            continue
+        box = text.get_window_extent()
+        if box.x0 < page.x0 - 1 or box.y0 < page.y0 - 1 or box.x1 > page.x1 + 1 or box.y1 > page.y1 + 1:
+            out.append(text.get_text()[:60])
+    return out
+
+
+def test_a_short_record_still_gets_a_report_with_the_families_it_cannot_resolve_marked(tmp_path):
+    from app.reports.document import report_figures, summary_page
+
+    # The default bench from rest for 1 s: the cage has turned about three times, too few for 2xBSF.
+    result = simulate({"defects": [{"location": "outer"}], "simulation": {"duration": 1.0, "sample_rate": 20000},
+                       "outputs": ["acc_sensor", "omega", "load"]})
+    report = report_for_simulation(result)
+    assert report.analysis.diagnosis.label == "outer race"
+    assert not report.analysis.family("2xBSF").resolvable and report.analysis.family("BPFO").resolvable
+    assert "2xBSF not searched" in report.analysis.diagnosis.reason
+    pdf = tmp_path / "short.pdf"
+    assert write_pdf(report, pdf) == 6
+    text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+    assert "record too short" in text
+    for fig in [summary_page(report), *report_figures(report).values()]:
+        assert text_outside(fig) == []
+
+
+def test_every_page_of_every_report_is_a4_landscape_with_its_text_on_the_page(outer_result, tmp_path):
+    from app.reports.document import report_figures, summary_page
+    from app.reports.sweep import MemberOutcome, member_pages, parameter_figure
+
+    report = report_for_simulation(outer_result)
+    report.title = "a long name that a lab gives its scenarios, with the rig, the date and the operator " * 3
+    write_pdf(report, tmp_path / "report.pdf")
+    assert page_sizes(tmp_path / "report.pdf") == {"841.68 x 595.44 pts (A4)"}
+    for fig in [summary_page(report), *report_figures(report).values()]:
+        assert text_outside(fig) == []
+    summary = {"channel": "acc_sensor", **report.analysis.summary()}
+    members = [MemberOutcome(i, 0, {"operation.speed_hz": 10.0 + i, "defects[0].width": 1e-3}, "outer", "succeeded",
+                             summary) for i in range(45)]
+    pages = member_pages("a sweep with a long name " * 6, [("base", "x" * 300)], members)
+    assert len(pages) == 2
+    for fig in pages + [parameter_figure(members, list(members[0].values), set())]:
+        assert tuple(fig.get_size_inches()) == pytest.approx((11.69, 8.27))
+        assert text_outside(fig) == []

@@ -9,7 +9,10 @@ import numpy as np
 
 from app.analysis.constants import DEFAULT_NOISE_FLOOR
 from app.analysis.envelope import bandpass, prewhiten, squared_envelope_spectrum
-from app.analysis.faults import CALIBRATION, Calibration, Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families
+from app.analysis.faults import (
+    CALIBRATION, DEFECT_FAMILIES, Calibration, Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families,
+    resolvable,
+)
 from app.analysis.kurtogram import Kurtogram, band_kurtosis, fast_kurtogram
 from app.analysis.metrics import SignalMetrics, signal_metrics
 from app.analysis.order import envelope_order_spectrum
@@ -161,10 +164,12 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     except ValueError as exc:
         raise AnalysisError(f"bearing geometry: {exc}") from None
 
-    lowest = min(freqs.ftf, freqs.shaft)
-    if x.size / fs < 3 / lowest:
-        raise AnalysisError(f"the record ({x.size / fs:.3g} s) is shorter than three periods of the "
-                            f"cage frequency ({lowest:.3g} Hz): too short to resolve the fault families")
+    duration = x.size / fs
+    if not any(resolvable(spec, duration) for spec in fault_families(freqs, harmonics)
+               if spec.name in DEFECT_FAMILIES):
+        raise AnalysisError(f"the record ({duration:.3g} s) is shorter than three periods of every defect "
+                            f"family (BPFO {freqs.bpfo:.3g} Hz, BPFI with its {freqs.shaft:.3g} Hz sidebands, "
+                            f"2xBSF with its {freqs.ftf:.3g} Hz sidebands)")
 
     check = checkpoint or (lambda: None)
     # Whitened, then scaled back to the signal's RMS: the sensor noise floor stays in its unit.
@@ -216,8 +221,15 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     check()
     floor = 0.0 if noise_ses is None else float(np.median(noise_ses[1:]))
     band_noise_power = noise_floor**2 * (chosen[1] - chosen[0]) / (fs / 2)
-    families = evaluate_families(spectrum_x, spectrum, fault_families(search, harmonics), tolerance,
+    # A family is searched where the record holds three of its periods (and of its sidebands'):
+    # the others are reported as unresolved, not as absent (docs/decisions.md).
+    specs = fault_families(search, harmonics)
+    length = duration * (speed_hz if domain == "order" else 1.0)  # in revolutions for orders
+    families = evaluate_families(spectrum_x, spectrum, [s for s in specs if resolvable(s, length)], tolerance,
                                  threshold_db, floor, noise_power=band_noise_power)
+    found = {f.name: f for f in families}
+    families = [found.get(s.name) or FamilyResult(s.name, s.base, sideband_label=s.sideband_label, sideband=s.sideband,
+                                                  resolvable=False) for s in specs]
     sk = kurtogram.max_kurtosis if kurtogram is not None else band_kurtosis(signal, fs, chosen, noise_floor)
     return Analysis(
         fs=fs, band=chosen, band_source=source, band_kurtosis=sk, kurtogram=kurtogram, speed_hz=speed_hz,

@@ -75,6 +75,7 @@ class FamilyResult:
     lines: list[Line] = field(default_factory=list)
     sideband_label: str = ""
     sideband: float = 0.0  # spacing of the modulation comb around each harmonic (0: none)
+    resolvable: bool = True  # False: the record holds fewer than three periods; nothing was searched
 
     def comb_misfit(self, frequency: float) -> float:
         """How well this family's modulation comb (k base + m sideband, |m| <= COMB_ORDERS, k up
@@ -120,8 +121,9 @@ class FamilyResult:
 
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "sideband": self.sideband_label,
-                "detected_harmonics": self.n_detected, "detected_sidebands": self.n_sidebands_detected,
-                "score": self.score, "strength": self.strength, "lines": [asdict(line) for line in self.lines]}
+                "resolvable": self.resolvable, "detected_harmonics": self.n_detected,
+                "detected_sidebands": self.n_sidebands_detected, "score": self.score, "strength": self.strength,
+                "lines": [asdict(line) for line in self.lines]}
 
 
 @dataclass(frozen=True)
@@ -149,6 +151,13 @@ def fault_families(freqs: FaultFrequencies, harmonics: int = 5) -> list[FamilySp
         FamilySpec("FTF", freqs.ftf, harmonics),
         FamilySpec("shaft", freqs.shaft, harmonics),
     ]
+
+
+def resolvable(spec: FamilySpec, length: float) -> bool:
+    """Whether a record of ``length`` (s, or revolutions for orders) holds three periods of the
+    family's base frequency and of its sidebands' spacing."""
+    slowest = min(spec.base, spec.sideband) if spec.sideband else spec.base
+    return slowest > 0 and length * slowest >= 3.0
 
 
 def _search(freqs, spectrum, target, tolerance, resolution, threshold_db, floor_level,
@@ -276,7 +285,9 @@ def diagnose(results: list[FamilyResult], calibration: Calibration = CALIBRATION
     is the answer when no family has either.  A softmax over the calibrated logits gives
     probabilities whose confidence means what it says on the evaluation set (docs/validation.md).
     """
-    defect = [r for r in results if r.name in DEFECT_FAMILIES]
+    defect = [r for r in results if r.name in DEFECT_FAMILIES and r.resolvable]
+    unresolved = [r.name for r in results if r.name in DEFECT_FAMILIES and not r.resolvable]
+    short = f"; {', '.join(unresolved)} not searched: the record is too short for them" if unresolved else ""
     logits = {r.name: calibration.score_weight * r.score + calibration.strength_weight * r.strength for r in defect}
     logits["healthy"] = calibration.healthy_logit
     top = max(logits.values())
@@ -290,10 +301,10 @@ def diagnose(results: list[FamilyResult], calibration: Calibration = CALIBRATION
         return Diagnosis("healthy", None, confidence,
                          f"no defect family stands out: the strongest, {strongest.name}, has {strongest.n_detected} "
                          f"of {len(strongest.harmonics)} harmonics (evidence {strongest.score:.2f}, "
-                         f"{STRENGTH_CAP_DB * strongest.strength:.0f} dB over the sensor noise)", probabilities)
+                         f"{STRENGTH_CAP_DB * strongest.strength:.0f} dB over the sensor noise){short}", probabilities)
     family = next(r for r in defect if r.name == best)
     sidebands = f", {family.n_sidebands_detected} {family.sideband_label} sidebands" if family.sideband_label else ""
     return Diagnosis(DEFECT_FAMILIES[best], best, confidence,
                      f"{best}: {family.n_detected} of {len(family.harmonics)} harmonics{sidebands}; evidence "
                      f"{family.score:.2f}, strongest line {STRENGTH_CAP_DB * family.strength:.0f} dB over the "
-                     f"sensor noise", probabilities)
+                     f"sensor noise{short}", probabilities)

@@ -14,13 +14,15 @@ from app.analysis.analyze import Analysis
 from app.analysis.envelope import amplitude_spectrum
 from app.analysis.faults import DEFECT_FAMILIES
 from app.reports.figures import (
-    kurtogram_figure, operating_figure, ses_comparison_figure, ses_figure, spectrum_figure, time_trace_figure,
+    kurtogram_figure, math_text, operating_figure, ses_comparison_figure, ses_figure, spectrum_figure,
+    tex_unit, time_trace_figure,
 )
 
 # Fixed metadata: the same input gives the same bytes.
 PDF_METADATA = {"Creator": "bearing-bench", "Producer": "bearing-bench", "CreationDate": None, "ModDate": None}
 PNG_METADATA = {"Software": None}
 DPI = 100
+PAGE = (11.69, 8.27)  # inches: every page A4 landscape, the figures too (a 1169 x 827 PNG at 100 dpi)
 
 
 @dataclass
@@ -74,8 +76,8 @@ def _defect_text(d: dict, used: dict | None) -> str:
 def _scenario_rows(scenario: dict, engine_defects: list[dict] | None = None) -> list[tuple[str, str]]:
     b, op, sim = scenario["bearing"], scenario["operation"], scenario["simulation"]
     rows = [
-        ("bearing", f"{b['designation'] or 'paper (default)'}: {b['n_balls']} balls, D_b {1e3 * b['ball_diameter']:.3f} mm, "
-                    f"D_p {1e3 * b['pitch_diameter']:.3f} mm, contact angle {b['contact_angle_deg']:g}°"),
+        ("bearing", f"{b['designation'] or 'paper (default)'}: {b['n_balls']} balls, $D_b$ {1e3 * b['ball_diameter']:.3f} mm, "
+                    f"$D_p$ {1e3 * b['pitch_diameter']:.3f} mm, contact angle {b['contact_angle_deg']:g}°"),
         ("slip", _slip_text(b["slip"])),
     ]
     for i, d in enumerate(scenario["defects"]):
@@ -94,80 +96,110 @@ def _scenario_rows(scenario: dict, engine_defects: list[dict] | None = None) -> 
     return rows
 
 
-# Characters of 8.5 pt text that fit in a table column as wide as the axes.
-CHARACTERS_PER_WIDTH = 100
+# Characters of 8.5 pt text that fit in an inch of a table column (measured: wider text is cut).
+CHARACTERS_PER_INCH = 13.5
 
 
 def _table(ax, rows, col_widths, font=8.5, header=None):
     """A table whose long cells wrap within their column, each row as tall as its longest cell."""
     ax.axis("off")
-    chars = [max(8, int(w * CHARACTERS_PER_WIDTH * 8.5 / font)) for w in col_widths]
+    inches = ax.get_position().width * ax.figure.get_figwidth()
+    chars = [max(6, int(w * inches * CHARACTERS_PER_INCH * 8.5 / font)) for w in col_widths]
     cells = [["\n".join(textwrap.wrap(str(text), width) or [""]) for text, width in zip(row, chars)] for row in rows]
+    if header:  # headers wrap too, within their column
+        header = ["\n".join(textwrap.wrap(str(text), width) or [""]) for text, width in zip(header, chars)]
     table = ax.table(cellText=cells, colLabels=header, loc="upper left",
                      cellLoc="left", colLoc="left", colWidths=col_widths)
     table.auto_set_font_size(False)
     table.set_fontsize(font)
     table.scale(1, 1.25)
-    offset = 1 if header else 0
-    for r, row in enumerate(cells):
+    for r, row in enumerate(([header] if header else []) + cells):
         lines = max(text.count("\n") + 1 for text in row)
         if lines > 1:
             for c in range(len(row)):
-                cell = table[(r + offset, c)]
+                cell = table[(r, c)]
                 cell.set_height(cell.get_height() * lines)
     return table
 
 
 def summary_page(report: ReportInput) -> Figure:
-    """Page 1: scenario, characteristic frequencies, metrics and diagnosis."""
+    """Page 1 (A4 landscape, as every page): diagnosis, scenario, families, frequencies, metrics."""
     a = report.analysis
-    fig = Figure(figsize=(8.27, 11.69))  # A4 portrait
-    fig.text(0.06, 0.975, "\n".join(textwrap.wrap(report.title, 80)), fontsize=12, weight="bold", va="top")
+    fig = Figure(figsize=PAGE)
+    title = textwrap.wrap(report.title, 90, max_lines=2, placeholder=" …")
+    fig.text(0.04, 0.965, "\n".join(title), fontsize=13, weight="bold", va="top")
     d = a.diagnosis
-    fig.text(0.06, 0.925, f"Diagnosis: {d.label.upper()} (confidence {d.confidence:.2f})", fontsize=12,
-             color="tab:red" if d.label != "healthy" else "tab:green", weight="bold")
-    fig.text(0.06, 0.91, d.reason, fontsize=8)
+    below = 0.965 - 0.032 * len(title) - 0.012
+    fig.text(0.04, below, f"Diagnosis: {d.label.upper()} (probability {d.confidence:.2f})", fontsize=12,
+             color="tab:green" if d.label == "healthy" else "tab:red", weight="bold", va="top")
+    odds = ", ".join(f"{label} {p:.2f}" for label, p in sorted(d.probabilities.items(), key=lambda i: -i[1]))
+    reason = textwrap.wrap(math_text(f"{d.reason}. Probabilities: {odds}."), 150, max_lines=2, placeholder=" …")
+    fig.text(0.04, below - 0.035, "\n".join(reason), fontsize=8, va="top")
+
     context = _scenario_rows(report.scenario, report.engine_defects) if report.scenario else []
     context += list(report.details.items())
-    _table(fig.add_axes((0.06, 0.67, 0.88, 0.225)), context or [("signal", report.channel)], [0.16, 0.84])
-
-    f = a.frequencies
+    _table(fig.add_axes((0.04, 0.5, 0.56, 0.29)), context or [("signal", report.channel)], [0.17, 0.83],
+           font=8)
     unit = "order" if a.domain == "order" else "Hz"
-    freq_rows = [(name.upper(), f"{value:.4f} {unit}", f"{value / f.shaft:.4f}")
-                 for name, value in f.as_dict().items()]
-    _table(fig.add_axes((0.06, 0.53, 0.40, 0.15)), freq_rows, [0.3, 0.4, 0.3],
-           header=["frequency", f"at {a.speed_hz:.3f} Hz" if a.domain == "frequency" else "value", "order"])
-
-    m_raw, m_band = a.metrics_raw, a.metrics_band
-    metric_rows = [(name.replace("_", " "), f"{getattr(m_raw, name):.4g}", f"{getattr(m_band, name):.4g}")
-                   for name in ("rms", "peak", "crest_factor", "kurtosis")]
-    metric_rows.append(("spectral kurtosis", "", f"{a.band_kurtosis:.3g}"))
-    _table(fig.add_axes((0.54, 0.53, 0.40, 0.15)), metric_rows, [0.4, 0.3, 0.3],
-           header=[f"{report.channel} [{report.unit}]", "raw", "in band"])
-
     fam_rows = []
-    probabilities = d.probabilities
     for fam in a.families:
-        first = fam.harmonics[0] if fam.harmonics else None
         label = DEFECT_FAMILIES.get(fam.name)
+        if not fam.resolvable:
+            fam_rows.append((fam.name, f"{fam.base:.3f}", "record too short", "", "", "", ""))
+            continue
+        first = fam.harmonics[0] if fam.harmonics else None
         fam_rows.append((fam.name, f"{fam.base:.3f}", f"{fam.n_detected}/{len(fam.harmonics)}",
                          f"{fam.n_sidebands_detected}" if fam.sideband_label else "-",
                          f"{first.ratio_db:.1f}" if first and first.detected else "-",
                          f"{fam.score:.2f}" if label else "-",
-                         f"{probabilities[label]:.2f}" if label in probabilities else "-"))
-    _table(fig.add_axes((0.06, 0.30, 0.88, 0.20)), fam_rows, [0.13, 0.14, 0.15, 0.13, 0.17, 0.13, 0.15],
-           header=["family", f"base [{unit}]", "harmonics found", "sidebands", "1st line [dB]",
-                   "evidence", "probability"])
+                         f"{d.probabilities[label]:.2f}" if label in d.probabilities else "-"))
+    _table(fig.add_axes((0.04, 0.22, 0.56, 0.28)), fam_rows, [0.12, 0.15, 0.17, 0.13, 0.16, 0.13, 0.14],
+           font=8, header=["family", f"base [{unit}]", "harmonics found", "sidebands", "1st line [dB]",
+                           "evidence", "probability"])
+
+    f = a.frequencies
+    if a.domain == "frequency":
+        freq_rows = [(name.upper(), f"{value:.4f}", f"{value / f.shaft:.4f}") for name, value in f.as_dict().items()]
+        header = ["frequency", f"at {a.speed_hz:.3f} Hz [Hz]", "order [-]"]
+    else:
+        freq_rows = [(name.upper(), f"{value:.4f}", f"{value * a.speed_hz:.4f}") for name, value in f.as_dict().items()]
+        header = ["frequency", "order [-]", f"at the mean {a.speed_hz:.3f} Hz [Hz]"]
+    _table(fig.add_axes((0.64, 0.55, 0.32, 0.24)), freq_rows, [0.3, 0.4, 0.3], font=8, header=header)
+    m_raw, m_band = a.metrics_raw, a.metrics_band
+    metric_rows = [(name.replace("_", " "), f"{getattr(m_raw, name):.4g}", f"{getattr(m_band, name):.4g}")
+                   for name in ("rms", "peak", "crest_factor", "kurtosis")]
+    metric_rows.append(("spectral kurtosis", "", f"{a.band_kurtosis:.3g}"))
+    _table(fig.add_axes((0.64, 0.30, 0.32, 0.2)), metric_rows, [0.4, 0.3, 0.3], font=8,
+           header=[f"{report.channel} [{tex_unit(report.unit)}]", "raw", "in band"])
+
     band = a.band
     domain = (f"shaft orders (order tracking, speed spread {100 * a.speed_spread:.1f} %)"
               if a.domain == "order" else "frequency")
-    method = (f"Demodulation band {band[0]:.0f}-{band[1]:.0f} Hz ({a.band_source}); spectrum against "
-              f"{domain}; line search ±{100 * a.tolerance:g} %, detection {a.threshold_db:g} dB above the local median "
-              f"and above the sensor "
-              f"noise floor {a.noise_floor:g} {report.unit} RMS" + ("; cepstral pre-whitening" if a.prewhitened else "")
-              + ".")
-    fig.text(0.06, 0.27, method, fontsize=7.5, wrap=True)
+    method = (f"Method: demodulation band {band[0]:.0f}-{band[1]:.0f} Hz ({a.band_source}); squared envelope "
+              f"spectrum against {domain}; line search ±{100 * a.tolerance:g} %, a line detected {a.threshold_db:g} dB "
+              f"above the local median and above the sensor noise floor of {a.noise_floor:g} {tex_unit(report.unit)} RMS; "
+              f"each line evidence for one family at most" + ("; cepstral pre-whitening" if a.prewhitened else "")
+              + ". Families: BPFO, ball pass outer race; BPFI, inner race, with sidebands at $\\pm f_r$, the shaft's "
+              "rotation frequency; 2xBSF, twice the ball spin frequency, with $\\pm$FTF (cage) sidebands.")
+    legend = ("Defects: B width (along the race or the ball's surface), L length (across the race), H depth; "
+              "released depth: how far the ball drops into the defect; shapes Hr1 (rectangular) to Hr4 (docs/model.md).")
+    fig.text(0.04, 0.17, "\n".join(textwrap.wrap(method, 165) + textwrap.wrap(legend, 165)), fontsize=7.5, va="top")
     return fig
+
+
+def _crossing_time(report: ReportInput) -> float | None:
+    """The shortest time a ball takes to cross one of the simulated defects, s (None: unknown)."""
+    if not report.engine_defects:
+        return None
+    f = report.analysis.frequencies
+    hz = report.analysis.speed_hz if report.analysis.domain == "order" else 1.0  # orders to Hz
+    rates = {"outer": 360 * f.ftf * hz, "inner": 360 * (f.shaft - f.ftf) * hz, "ball": 360 * f.bsf * hz}  # deg/s
+    times = []
+    for d in report.engine_defects:
+        span = d.get("span_deg") or d.get("window_outer_deg")
+        if span and rates.get(d["location"], 0) > 0:
+            times.append(span / rates[d["location"]])
+    return min(times, default=None)
 
 
 def report_figures(report: ReportInput) -> dict[str, Figure]:
@@ -180,7 +212,8 @@ def report_figures(report: ReportInput) -> dict[str, Figure]:
         period = 1 / (base * a.speed_hz) if a.domain == "order" else 1 / base
     freqs, amplitude = amplitude_spectrum(report.signal, a.fs)
     figures = {
-        "time": time_trace_figure(report.time, report.signal, report.channel, report.unit, period),
+        "time": time_trace_figure(report.time, report.signal, report.channel, report.unit, period,
+                                  _crossing_time(report)),
         "spectrum": spectrum_figure(freqs, amplitude, a.band, report.unit),
         "ses": ses_figure(a, report.unit),
     }

@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from app.analysis.analyze import Analysis
 
 FAMILY_COLOURS = {"BPFO": "tab:red", "BPFI": "tab:blue", "2xBSF": "tab:green", "BSF": "tab:olive",
                   "FTF": "tab:purple", "shaft": "tab:gray"}
-SIZE = (11.0, 6.5)  # inches; at 100 dpi a 1100 x 650 PNG
+SIZE = (11.69, 8.27)  # inches: A4 landscape, as every report page; at 100 dpi a 1169 x 827 PNG
 
 
 def envelope_for_display(t: np.ndarray, x: np.ndarray, columns: int = 2000) -> tuple[np.ndarray, np.ndarray]:
@@ -30,24 +31,45 @@ def envelope_for_display(t: np.ndarray, x: np.ndarray, columns: int = 2000) -> t
     return t[index], x[index]
 
 
+def tex_unit(unit: str) -> str:
+    """A unit for mathtext: m/s^2 as m/s², N m as N·m."""
+    return unit.replace("^2", "$^2$").replace("^3", "$^3$").replace("N m", "N·m")
+
+
+def math_text(text: str) -> str:
+    """Plain analysis text for a page: the sidebands' ±f_r and ±FTF as mathtext."""
+    return text.replace("±f_r", "$\\pm f_r$").replace("±FTF", "$\\pm$FTF")
+
+
 def _new(rows: int = 1, cols: int = 1, **kwargs):
     fig = Figure(figsize=SIZE, layout="constrained")
     return fig, fig.subplots(rows, cols, **kwargs)
 
 
-def time_trace_figure(t: np.ndarray, x: np.ndarray, channel: str, unit: str, period: float | None) -> Figure:
-    """The whole record and a zoom on about four fault periods (or 50 ms)."""
-    fig, (whole, zoom) = _new(2, 1)
+def time_trace_figure(t: np.ndarray, x: np.ndarray, channel: str, unit: str, period: float | None,
+                      crossing: float | None = None) -> Figure:
+    """The whole record, a zoom on about four fault periods (or 50 ms), and one impact event at its
+    own time scale: the largest impact away from the record's ends, over four times ``crossing``
+    (s, the time a ball takes to cross the defect, where it is known) so that a rectangular
+    defect's entry and exit show as the two impulses they are, else over half a fault period."""
+    fig, (whole, zoom, event) = _new(3, 1)
+    label = f"{channel} [{tex_unit(unit)}]"
     whole.plot(*envelope_for_display(t, x), lw=0.4, color="tab:blue")
-    whole.set(title=f"{channel}: whole record", xlabel="time [s]", ylabel=f"{channel} [{unit}]")
-    span = 4 * period if period else 0.05
-    centre = t[np.argmax(np.abs(x))]
-    start = min(max(t[0], centre - span / 2), max(t[0], t[-1] - span))
-    window = (t >= start) & (t <= start + span)
-    zoom.plot(1e3 * t[window], x[window], lw=0.7, color="tab:blue")
-    zoom.set(title=f"zoom on the largest impacts ({1e3 * span:.0f} ms)", xlabel="time [ms]",
-             ylabel=f"{channel} [{unit}]")
-    for ax in (whole, zoom):
+    whole.set(title=f"{channel}: whole record", xlabel="time [s]", ylabel=label)
+    inner = (t >= t[0] + (period or 0)) & (t <= t[-1] - (period or 0))
+    if not inner.any():
+        inner = np.ones_like(t, dtype=bool)
+    centre = t[inner][np.argmax(np.abs(x[inner]))]
+    one = 4 * crossing + 0.002 if crossing else (0.5 * period if period else 0.0125)
+    for ax, span, lead, what in ((zoom, 4 * period if period else 0.05, 0.5, "four fault periods around the largest impact"),
+                                 (event, one, 0.3, "one impact event: the ball's entry into the defect and its exit"
+                                  if crossing else "one impact event")):
+        start = min(max(t[0], centre - lead * span), max(t[0], t[-1] - span))
+        window = (t >= start) & (t <= start + span)
+        ax.plot(1e3 * t[window], x[window], lw=0.7, color="tab:blue")
+        ax.set(title=f"{what} ({f'{span:.3g} s' if span >= 1 else f'{1e3 * span:.3g} ms'})", xlabel="time [ms]",
+               ylabel=label)
+    for ax in (whole, zoom, event):
         ax.grid(alpha=0.3)
     return fig
 
@@ -76,7 +98,7 @@ def spectrum_figure(freqs: np.ndarray, amplitude: np.ndarray, band: tuple[float,
                 label=f"peak hold over {block} bins ({block * (freqs[1] - freqs[0]):.2g} Hz)")
     ax.axvspan(band[0] / 1e3, band[1] / 1e3, color="tab:orange", alpha=0.25,
                label=f"demodulation band {band[0] / 1e3:.2f}-{band[1] / 1e3:.2f} kHz")
-    ax.set(title="amplitude spectrum", xlabel="frequency [kHz]", ylabel=f"amplitude [{unit}]")
+    ax.set(title="amplitude spectrum", xlabel="frequency [kHz]", ylabel=f"amplitude [{tex_unit(unit)}]")
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3, which="both")
     return fig
@@ -90,26 +112,34 @@ def kurtogram_figure(analysis: Analysis) -> Figure:
     image = np.vstack([np.repeat(row, n_max // row.size) if n_max % row.size == 0
                        else np.interp(np.linspace(0, row.size, n_max, endpoint=False),
                                       np.arange(row.size), row) for row in k.kurtosis])
-    mesh = ax.imshow(np.maximum(image, 0), aspect="auto", origin="upper", cmap="viridis",
+    usable = 0.8 * k.fs / 2e3
+    # The colour scale from the candidate bands only (those below the anti-aliasing filter's
+    # transition band): a non-candidate's SK, often the largest, would flatten every candidate
+    # into one colour.  The non-candidates are hatched.
+    top = 1e-9
+    for row_index, row in enumerate(k.kurtosis):
+        width = k.fs / 2e3 / row.size
+        for j, value in enumerate(row):
+            if (j + 1) * width <= usable * (1 + 1e-9):
+                top = max(top, float(value))
+            else:
+                ax.add_patch(Rectangle((j * width, row_index - 0.5), width, 1.0, facecolor="none", edgecolor="white",
+                                       hatch="//", lw=0))
+    mesh = ax.imshow(np.maximum(image, 0), aspect="auto", origin="upper", cmap="viridis", vmin=0, vmax=top,
                      extent=(0, k.fs / 2e3, len(k.levels) - 0.5, -0.5), interpolation="nearest")
     ax.set_yticks(range(len(k.levels)), [f"{lv:g}" for lv in k.levels])
-    usable = 0.8 * k.fs / 2e3
-    ax.axvspan(usable, k.fs / 2e3, facecolor="none", edgecolor="white", hatch="//", lw=0,
-               label="anti-aliasing transition band (not a candidate)")
+    ax.add_patch(Rectangle((0, 0), 0, 0, facecolor="none", edgecolor="0.3", hatch="//", lw=0,
+                           label="not a candidate: reaches into the anti-aliasing transition band"))
     ax.legend(loc="lower left", fontsize=8)
     low, high = k.band
     row = k.levels.index(k.level)
-    ax.add_patch(_rectangle(low / 1e3, row - 0.5, (high - low) / 1e3, 1.0))
-    ax.set(title=f"fast kurtogram: max SK {k.max_kurtosis:.1f} at level {k.level:g}, "
-                 f"{low / 1e3:.2f}-{high / 1e3:.2f} kHz", xlabel="frequency [kHz]", ylabel="level")
-    fig.colorbar(mesh, ax=ax, label="spectral kurtosis")
+    ax.add_patch(Rectangle((low / 1e3, row - 0.5), (high - low) / 1e3, 1.0, fill=False, edgecolor="red", lw=2))
+    ax.set(title=f"fast kurtogram: the chosen band has the largest spectral kurtosis among the candidates, "
+                 f"{k.max_kurtosis:.2f}\nlevel {k.level:g}, centre {(low + high) / 2e3:.3f} kHz, width "
+                 f"{(high - low) / 1e3:.3f} kHz ({low / 1e3:.2f}-{high / 1e3:.2f} kHz)",
+           xlabel="frequency [kHz]", ylabel="level $k$ (bands $f_s / 2^{k+1}$ wide)")
+    fig.colorbar(mesh, ax=ax, label="spectral kurtosis [-] (scale: the candidate bands)", extend="max")
     return fig
-
-
-def _rectangle(x, y, w, h):
-    from matplotlib.patches import Rectangle
-
-    return Rectangle((x, y), w, h, fill=False, edgecolor="red", lw=2)
 
 
 def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
@@ -119,12 +149,14 @@ def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
     order = analysis.domain == "order"
     x, y = analysis.spectrum_x, analysis.spectrum
     emphasis = analysis.diagnosis.family
-    defect = [analysis.family(name) for name in ("BPFO", "BPFI", "2xBSF")]
+    defect = [analysis.family(name) for name in ("BPFO", "BPFI", "2xBSF") if analysis.family(name).resolvable]
+    short = [name for name in ("BPFO", "BPFI", "2xBSF") if not analysis.family(name).resolvable]
     top = 1.08 * max(line.expected for f in defect for line in f.lines)
     keep = (x > 0) & (x <= top)
     ax.plot(x[keep], y[keep], lw=0.7, color="k", label="SES")
     peak = y[keep].max()
-    for family in defect + [analysis.family("FTF"), analysis.family("shaft")]:
+    context_families = [analysis.family(name) for name in ("FTF", "shaft") if analysis.family(name).resolvable]
+    for family in defect + context_families:
         colour = FAMILY_COLOURS[family.name]
         bold = family.name == emphasis or (emphasis is None and family in defect)
         context = family.name in ("FTF", "shaft")
@@ -142,8 +174,10 @@ def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
                 ax.plot(line.found, line.amplitude, "o" if line.offset == 0 else "v", color=colour, ms=6,
                         mfc=colour if line.offset == 0 else "none")
         base = f"{family.base:.3f}" + (" orders" if order else " Hz")
-        side = f", {family.sideband_label} sidebands dotted" if bold and family.sideband_label else ""
+        side = f", {math_text(family.sideband_label)} sidebands dotted" if bold and family.sideband_label else ""
         ax.plot([], [], color=colour, ls="--", alpha=0.9 if bold else 0.4, label=f"{family.name} {base}{side}")
+    for name in short:
+        ax.plot([], [], color=FAMILY_COLOURS[name], ls="--", alpha=0.4, label=f"{name}: record too short")
     if emphasis:
         ax.plot([], [], "o", color="k", ms=5, label="detected harmonic")
         if analysis.family(emphasis).sideband_label:
@@ -151,9 +185,9 @@ def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
     ax.set_ylim(0, peak * 1.3)
     d = analysis.diagnosis
     ax.set(xlabel="order of shaft speed" if order else "frequency [Hz]",
-           ylabel=f"squared envelope amplitude [({unit})²]" if unit else "squared envelope amplitude",
+           ylabel=f"squared envelope amplitude [({tex_unit(unit)})$^2$]" if unit else "squared envelope amplitude",
            title=f"squared envelope spectrum, band {analysis.band[0] / 1e3:.2f}-{analysis.band[1] / 1e3:.2f} kHz; "
-                 f"diagnosis: {d.label} (confidence {d.confidence:.2f})")
+                 f"diagnosis: {d.label} (probability {d.confidence:.2f})")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax.grid(alpha=0.3)
     return fig

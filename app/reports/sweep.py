@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
-from app.reports.document import PDF_METADATA, _table
+from app.reports.document import PAGE, PDF_METADATA, _table
 from app.store.status import JobStatus
 
 TRUE_FAMILY = {"outer": "BPFO", "inner": "BPFI", "ball": "2xBSF"}
@@ -70,7 +70,7 @@ def parameter_figure(members: list[MemberOutcome], paths: list[str], log_paths: 
     """One column per numeric swept parameter (at most three), one row per measure; colour: the
     next parameter's value; filled circle: diagnosis right, cross: wrong."""
     numeric = [p for p in paths if _numeric(members, p)][:3]
-    fig = Figure(figsize=(11.69, 8.27), layout="constrained")  # A4 landscape
+    fig = Figure(figsize=PAGE, layout="constrained")
     if not numeric:
         fig.text(0.5, 0.5, "no numeric parameter to plot", ha="center")
         return fig
@@ -121,21 +121,23 @@ def member_pages(title: str, details: list[tuple[str, str]], members: list[Membe
         ses = m.measures()["ses_db"]
         rows.append((str(m.member), str(m.repetition), *(_fmt(m.values.get(p)) for p in paths), m.location,
                      m.diagnosis, confidence, "-" if math.isnan(ses) else f"{ses:.1f}", "yes" if m.correct else "no"))
-    header = ["member", "rep.", *paths, "defect", "diagnosis", "conf.", "SES dB", "right"]
+    header = ["member", "repetition", *(axis_label(p) for p in paths), "defect simulated", "diagnosis",
+              "probability [-]", "SES line 1 [dB]", "right"]
     pages = []
     for start in range(0, max(len(rows), 1), ROWS_PER_PAGE):
-        fig = Figure(figsize=(8.27, 11.69))
+        fig = Figure(figsize=PAGE)
         top = 0.97
         if start == 0:
-            fig.text(0.06, top, "\n".join(textwrap.wrap(title, 80)), fontsize=12, weight="bold", va="top")
+            fig.text(0.06, top, "\n".join(textwrap.wrap(title, 90)), fontsize=12, weight="bold", va="top")
             right = sum(m.correct for m in members)
             unanalysed = sum(m.analysis is None for m in members)
-            fig.text(0.06, 0.93, f"{right} of {len(members)} members diagnosed as the defect simulated"
-                     + (f" ({unanalysed} not analysed: failed, or too short)" if unanalysed else ""),
-                     fontsize=11, weight="bold", color="tab:green" if right == len(members) else "tab:red")
-            height = 0.022 * len(details)
-            _table(fig.add_axes((0.06, 0.91 - height, 0.88, height)), details, [0.18, 0.82])
-            top = 0.88 - height
+            headline = f"{right} of {len(members)} members diagnosed as the defect simulated" + (
+                f" ({unanalysed} not analysed: failed, or too short)" if unanalysed else "")
+            fig.text(0.06, 0.92, "\n".join(textwrap.wrap(headline, 100)), fontsize=11, weight="bold", va="top",
+                     color="tab:green" if right == len(members) else "tab:red")
+            height = 0.03 * len(details)
+            _table(fig.add_axes((0.06, 0.88 - height, 0.88, height)), details, [0.18, 0.82])
+            top = 0.85 - height
         chunk = rows[start:start + ROWS_PER_PAGE]
         if chunk:
             width = 1 / len(header)
