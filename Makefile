@@ -22,12 +22,15 @@ install: $(STAMP)
 # or so to load afterwards), so that the service's and the tests' processes start warm instead of
 # each compiling at once.
 kernels: install
-	$(PY) -c 'from app.jobs.handlers.simulation import warm_up; warm_up()'
+	@echo "compiling the simulation kernels (about a minute on a new checkout, a second afterwards)..."
+	@$(PY) -c 'from app.jobs.handlers.simulation import warm_up; warm_up()'
+	@echo "kernels ready"
 
 # The whole service for one local user: API on http://127.0.0.1:8000 without API keys (loopback
-# only), worker processes, SQLite under var/ (migrated on start).  Ctrl-C stops it.
+# only), worker processes, SQLite under var/ (migrated on start).  It prints the URL once the API
+# and its workers are ready; Ctrl-C stops it (the service exits 0).
 run: kernels
-	$(VENV)/bin/bench serve --no-auth --host 127.0.0.1 --port 8000
+	@$(VENV)/bin/bench serve --no-auth --host 127.0.0.1 --port 8000
 
 test: kernels
 	$(PY) -m pytest -q

@@ -11,6 +11,7 @@ import json
 import os
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -47,13 +48,46 @@ def _read_scenario(path: str):
         raise CliError(f"invalid scenario: {one_line(exc)}") from None
 
 
+def _positive(kind):
+    """An argparse type: a number of ``kind`` above zero."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{text} must be positive")
+        return value
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
+
+
+def _writable(path: str | None) -> None:
+    """Refuse, before any work, an output path whose folder cannot be created or written."""
+    if not path:
+        return
+    folder = Path(path).parent
+    if Path(path).is_dir():
+        raise CliError(f"cannot write {path}: it is a folder")
+    try:  # the one sure test: create a file there
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise CliError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
 def _write_atomically(path: Path, write) -> None:
-    """Write via a temporary file in the same folder, so a failure leaves no partial file."""
+    """Write via a temporary file in the same folder, so a failure leaves no partial file; the
+    file gets the permissions of any file the process creates (its umask), as a plain open would."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -69,6 +103,8 @@ def cmd_simulate(args: argparse.Namespace) -> None:
     out = Path(args.output)
     if out.suffix != ".npz":
         raise CliError(f"output {out} must end in .npz")
+    for path in (args.output, args.report, args.figures and str(Path(args.figures) / "time.png")):
+        _writable(path)  # before the simulation, not after it
     bar = tqdm(total=100, unit="%", desc="simulate", disable=args.quiet, file=sys.stderr,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
 
@@ -233,12 +269,13 @@ def cmd_serve(args: argparse.Namespace) -> None:
                                     "--database-url", url])
 
     def stop(signum, _frame):
-        raise SystemExit(128 + signum)
+        raise SystemExit(0)  # a requested stop (Ctrl-C, a service manager) is a clean exit
 
     # uvicorn restores the handlers it found and re-raises the signal after its own shutdown: with
     # these in place that ends in the finally below instead of killing the process outright.
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
+    threading.Thread(target=_announce, args=(args, url, 0 if args.no_workers else args.workers), daemon=True).start()
     try:
         hosts = settings.allowed_hosts or (LOOPBACK_NAMES if args.host in LOOPBACK else None)
         uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False, allowed_hosts=hosts), host=args.host, port=args.port,
@@ -250,6 +287,32 @@ def cmd_serve(args: argparse.Namespace) -> None:
                 workers.wait(timeout=90)
             except subprocess.TimeoutExpired:
                 workers.kill()
+
+
+def _announce(args: argparse.Namespace, database_url: str, workers: int) -> None:
+    """One line once the API answers and its workers have registered: where to go."""
+    import time
+
+    import httpx
+
+    from app.jobs import registry
+    from app.store.db import make_engine, session_factory, utcnow
+
+    base = f"http://{args.host if args.host != '0.0.0.0' else '127.0.0.1'}:{args.port}"
+    factory = session_factory(make_engine(database_url))
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline:
+        try:
+            up = httpx.get(f"{base}/healthz", timeout=2).status_code == 200
+            now = utcnow()
+            ready = sum(registry.worker_state(w, now, 30.0) in ("idle", "busy") for w in registry.workers(factory))
+        except Exception:  # not up yet
+            up, ready = False, 0
+        if up and ready >= workers:
+            print(f"bench: serving {base} (API docs: {base}/docs) with {ready} workers; Ctrl-C stops it",
+                  file=sys.stderr, flush=True)
+            return
+        time.sleep(0.5)
 
 
 def cmd_worker(args: argparse.Namespace) -> None:
@@ -387,50 +450,43 @@ def cmd_keys(args: argparse.Namespace) -> None:
 
 
 def cmd_submit(args: argparse.Namespace) -> None:
-    import time
-
     import httpx
     from tqdm import tqdm
 
-    from app.store.status import UNFINISHED, JobStatus
+    from app.client import BenchClient, BenchError, JobFailed
 
     scenario = _read_scenario(args.scenario)
+    for path in (args.output, args.report):
+        _writable(path)
     key = args.key or os.environ.get("BENCH_API_KEY")
-    headers = {"Authorization": f"Bearer {key}"} if key else {}
-    if args.idempotency_key:
-        headers["Idempotency-Key"] = args.idempotency_key
-    body = {"scenario": scenario.model_dump(mode="json"), "priority": args.priority, "tags": args.tag or []}
     try:
-        with httpx.Client(base_url=args.server, headers=headers, timeout=60) as client:
-            response = client.post("/v1/jobs", json=body)
-            if response.status_code != 202:
-                problem = response.json() if response.headers.get("content-type", "").endswith("json") else {}
-                raise CliError(f"{response.status_code}: {problem.get('detail', response.text[:200])}",
-                               EXIT_BAD_INPUT if response.status_code in (401, 403, 413, 422) else EXIT_FAILED)
-            job = response.json()
-            print(job["id"])
+        with BenchClient(args.server, key) as bench:
+            job = bench.submit(scenario.model_dump(mode="json"), priority=args.priority, tags=args.tag or [],
+                               idempotency_key=args.idempotency_key)
+            print(job.id)
             if not (args.wait or args.report or args.output):
                 return
-            bar = tqdm(total=100, unit="%", desc=job["id"][:8], disable=args.quiet, file=sys.stderr,
+            bar = tqdm(total=100, unit="%", desc=job.id[:8], disable=args.quiet, file=sys.stderr,
                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
-            while True:  # a cached result is finished already at submission
-                bar.update(round(100 * job["progress"]) - bar.n)
-                bar.set_postfix_str(job["status"] + (" (cached)" if job.get("cached_from") else ""))
-                if job["status"] not in UNFINISHED:
-                    break
-                time.sleep(0.5)
-                job = client.get(f"/v1/jobs/{job['id']}").json()
-            bar.close()
-            if job["status"] != JobStatus.SUCCEEDED:
-                raise CliError(f"job {job['id']} {job['status']}: {job.get('error') or ''}".strip(), EXIT_FAILED)
-            downloads = [(args.output, f"/v1/jobs/{job['id']}/signals?format=npz"),
-                         (args.report, f"/v1/jobs/{job['id']}/report.pdf")]
-            for path, route in downloads:
-                if path:
-                    got = client.get(route)
-                    if got.status_code != 200:
-                        raise CliError(f"{route}: {got.status_code} {got.json().get('detail', '')}", EXIT_FAILED)
-                    _write_atomically(Path(path), lambda tmp, data=got.content: Path(tmp).write_bytes(data))
+
+            def shown(fraction: float) -> None:
+                bar.update(round(100 * fraction) - bar.n)
+                bar.set_postfix_str(job.status + (" (cached)" if job.view.get("cached_from") else ""))
+
+            try:
+                job.wait(progress=shown)
+            finally:
+                shown(job.view["progress"])
+                bar.close()
+            if args.output:
+                content = bench.request("GET", f"/v1/jobs/{job.id}/signals", params={"format": "npz"}).content
+                _write_atomically(Path(args.output), lambda tmp: Path(tmp).write_bytes(content))
+            if args.report:
+                _write_atomically(Path(args.report), lambda tmp: job.report(tmp))
+    except JobFailed as exc:
+        raise CliError(exc.detail, EXIT_FAILED) from None
+    except BenchError as exc:
+        raise CliError(str(exc), EXIT_BAD_INPUT if exc.status in (401, 403, 404, 413, 422) else EXIT_FAILED) from None
     except httpx.HTTPError as exc:
         raise CliError(f"cannot reach {args.server}: {exc}", EXIT_FAILED) from None
 
@@ -451,8 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("analyze", help="envelope analysis and diagnosis of a measured signal")
     p.add_argument("signal", help="CSV (header optional), NPZ or WAV file")
     p.add_argument("--bearing", required=True, help="catalog designation, e.g. 6205")
-    p.add_argument("--speed-hz", type=float, help="shaft speed, Hz (default: the file's omega column)")
-    p.add_argument("--sample-rate", type=float, help="sample rate, Hz (default: from the file)")
+    p.add_argument("--speed-hz", type=_positive(float), help="shaft speed, Hz (default: the file's omega column)")
+    p.add_argument("--sample-rate", type=_positive(float), help="sample rate, Hz (default: from the file)")
     p.add_argument("--channel", help="column name or index (default: acc_sensor, acc_x or the first)")
     band = p.add_mutually_exclusive_group()
     band.add_argument("--band", type=float, nargs=2, metavar=("LOW", "HIGH"), help="demodulation band, Hz")
@@ -470,10 +526,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("frequencies", help="characteristic defect frequencies of a bearing")
     p.add_argument("--bearing", default="paper", help="catalog designation (default: paper)")
-    p.add_argument("--speed-hz", type=float, required=True, help="shaft speed, Hz")
-    p.add_argument("--n-balls", type=int, help="override the number of balls")
-    p.add_argument("--ball-diameter", type=float, help="override the ball diameter, m")
-    p.add_argument("--pitch-diameter", type=float, help="override the pitch diameter, m")
+    p.add_argument("--speed-hz", type=_positive(float), required=True, help="shaft speed, Hz")
+    p.add_argument("--n-balls", type=_positive(int), help="override the number of balls")
+    p.add_argument("--ball-diameter", type=_positive(float), help="override the ball diameter, m")
+    p.add_argument("--pitch-diameter", type=_positive(float), help="override the pitch diameter, m")
     p.add_argument("--contact-angle-deg", type=float, help="override the contact angle, degrees")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_frequencies)
@@ -481,15 +537,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="the whole service: HTTP API and worker processes")
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8000)
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)")
+    p.add_argument("--workers", type=_positive(int), default=os.cpu_count() or 1, help="worker processes (default: cores)")
     p.add_argument("--no-workers", action="store_true", help="the API only (workers run elsewhere)")
     p.add_argument("--no-auth", action="store_true", help="no API keys: one local user, loopback only")
     p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("worker", help="worker processes only, for a machine that joins a shared database")
-    p.add_argument("--concurrency", type=int, default=os.cpu_count() or 1, help="processes (default: cores)")
-    p.add_argument("--max-jobs", type=int, default=50, help="jobs per process before it is replaced")
+    p.add_argument("--concurrency", type=_positive(int), default=os.cpu_count() or 1, help="processes (default: cores)")
+    p.add_argument("--max-jobs", type=_positive(int), default=50, help="jobs per process before it is replaced")
     p.add_argument("--name", help="host part of the worker identities (default: BENCH_WORKER_NAME or the host name)")
     p.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
     p.set_defaults(func=cmd_worker)
@@ -525,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a parameter sweep on this machine into one dataset file")
     p.add_argument("sweep", help="sweep JSON file (the body of POST /v1/sweeps), or - for standard input")
     p.add_argument("-o", "--output", required=True, help="dataset file, .h5 or .npz")
-    p.add_argument("--processes", type=int, help="worker processes (default: every core)")
+    p.add_argument("--processes", type=_positive(int), help="worker processes (default: every core)")
     p.add_argument("--channels", help="comma-separated channels (default: those every member records)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)

@@ -9,7 +9,7 @@ from typing import Annotated
 from pydantic import AfterValidator, BaseModel, Field
 
 from app.store.models import Job
-from app.store.status import JobStatus
+from app.store.status import UNFINISHED, JobStatus
 
 # The database stores naive UTC; the API says so (RFC 3339 needs the offset).
 UtcDateTime = Annotated[datetime, AfterValidator(lambda d: d if d.tzinfo else d.replace(tzinfo=UTC))]
@@ -32,16 +32,21 @@ class JobView(BaseModel):
     created_at: UtcDateTime
     started_at: UtcDateTime | None
     finished_at: UtcDateTime | None
-    links: dict[str, str]
+    links: dict[str, str] = Field(description="self, deliveries; cancel while unfinished; result, signals, "
+                                  "report and figures (a template: {name} is time, spectrum, ses, operating, "
+                                  "kurtogram or compare) once succeeded")
 
     @classmethod
     def of(cls, job: Job) -> JobView:
         base = f"/v1/jobs/{job.id}"
-        links = {"self": base, "cancel": f"{base}/cancel"}
+        links = {"self": base, "deliveries": f"{base}/deliveries"}
+        if job.status in UNFINISHED:
+            links["cancel"] = f"{base}/cancel"
         if job.status == JobStatus.SUCCEEDED:
             links.update(result=f"{base}/result", signals=f"{base}/signals?format=npz")
             if job.report:
-                links["report"] = f"{base}/report.pdf"
+                # {name}: time, spectrum, ses, and operating, kurtogram, compare where the report has them
+                links.update(report=f"{base}/report.pdf", figures=f"{base}/figures/{{name}}.png")
         return cls(id=job.id, kind=job.kind, status=job.status, progress=job.progress, attempts=job.attempts,
                    max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
                    scenario_hash=job.scenario_hash, report=job.report, cached_from=job.cached_from,

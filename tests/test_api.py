@@ -12,11 +12,12 @@ def test_a_job_is_queued_with_its_links_and_can_be_cancelled(api):
     assert submitted.status_code == 202, submitted.text
     job = submitted.json()
     assert job["status"] == "queued" and submitted.headers["location"] == f"/v1/jobs/{job['id']}"
-    assert set(job["links"]) == {"self", "cancel"}  # no result links before it has succeeded
+    assert set(job["links"]) == {"self", "cancel", "deliveries"}  # no result links before it has succeeded
     early = api.get(f"/v1/jobs/{job['id']}/result")
     assert early.status_code == 409 and early.headers["content-type"] == "application/problem+json"
     assert [j["id"] for j in api.get("/v1/jobs", params={"tag": "inproc"}).json()["jobs"]] == [job["id"]]
-    assert api.post(f"/v1/jobs/{job['id']}/cancel").json()["status"] == "cancelled"
+    cancelled = api.post(f"/v1/jobs/{job['id']}/cancel").json()
+    assert cancelled["status"] == "cancelled" and "cancel" not in cancelled["links"]  # finished: nothing to cancel
     assert api.get("/v1/jobs", params={"status": "queued"}).json()["jobs"] == []
 
 
@@ -51,3 +52,32 @@ def test_a_sweep_member_over_the_server_s_limit_refuses_the_whole_sweep(api):
     assert "members[1]" in refused.json()["errors"][0]["field"]
     assert "this server's limit" in refused.json()["errors"][0]["message"]
     assert api.get("/v1/jobs").json()["jobs"] == []
+
+
+def test_the_schema_describes_every_body_and_its_example_is_accepted_as_it_is(api):
+    schema = api.get("/openapi.json").json()
+    components = schema["components"]["schemas"]
+    for path, model in (("/v1/jobs", "JobSubmission"), ("/v1/sweeps", "SweepSubmission")):
+        body = schema["paths"][path]["post"]["requestBody"]["content"]["application/json"]
+        assert body["schema"] == {"$ref": f"#/components/schemas/{model}"}
+        assert api.post(path, json=body["example"]).status_code == 202, path
+    scenario = components["Scenario"]
+    assert "bearing" in scenario["properties"] and "simulation" in scenario["properties"]
+    simulation = components["SimulationSettings"]["properties"]
+    assert simulation["sample_rate"]["maximum"] == 1e6 and "Hz" in simulation["sample_rate"]["description"]
+    assert schema["components"]["securitySchemes"]["bearer"]["scheme"] == "bearer"
+    analysis = schema["paths"]["/v1/analyses"]["post"]
+    assert {"text/csv", "application/octet-stream"} <= set(analysis["requestBody"]["content"])
+    assert {p["name"] for p in analysis["parameters"]} >= {"format", "bearing", "speed_hz", "sample_rate"}
+
+
+def test_the_docs_are_served_from_the_package_without_internet(api):
+    import re
+
+    for page in ("/docs", "/redoc"):
+        html = api.get(page)
+        assert html.status_code == 200
+        sources = re.findall(r'(?:src|href)="([^"]+)"', html.text)
+        assert sources and all(s.startswith("/") for s in sources), sources  # nothing from a CDN
+        for source in sources:
+            assert api.get(source).status_code == 200, source

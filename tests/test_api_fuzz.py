@@ -20,7 +20,9 @@ CHECKS_EXCLUDED = "positive_data_acceptance"
 def test_schemathesis_finds_no_server_error_and_no_answer_outside_the_schema(tmp_path):
     url = f"sqlite:///{tmp_path / 'fuzz.db'}"
     key = create_key(url, "fuzzer")
-    proc, base = start_server(url, "--workers", "1")
+    # Sweeps of at most 500 members: a generated 9000-member sweep takes 15 s to validate and queue,
+    # over schemathesis's response-time check, and the cap itself is tested in test_security.
+    proc, base = start_server(url, "--workers", "1", max_sweep_members="500")
     try:
         with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {key}"}, timeout=30) as c:
             scenario = {"defects": [{"location": "inner"}], "operation": {"mode": "prescribed"},

@@ -1,9 +1,13 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 def bench(*args, stdin=None):
@@ -73,3 +77,52 @@ def test_a_diverging_simulation_exits_1_without_a_file(tmp_path):
     done = bench("simulate", str(path), "-o", str(tmp_path / "o.npz"), "-q")
     assert done.returncode == 1 and "diverged at t =" in done.stderr
     assert not (tmp_path / "o.npz").exists()
+
+
+def test_an_unwritable_output_is_refused_before_the_simulation_and_files_follow_the_umask(tmp_path):
+    import os
+    import stat
+
+    done = bench("simulate", str(EXAMPLES / "case_a_outer.json"), "-o", "/proc/x.npz")
+    assert done.returncode == 2 and "cannot write /proc/x.npz" in done.stderr and "Traceback" not in done.stderr
+    assert "%|" not in done.stderr  # no progress bar: it never simulated
+    out, pdf = tmp_path / "run.npz", tmp_path / "run.pdf"
+    scenario = tmp_path / "short.json"
+    scenario.write_text(json.dumps({"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
+                                    "simulation": {"duration": 1.0, "sample_rate": 10000}}))
+    old = os.umask(0o022)
+    try:
+        assert bench("simulate", str(scenario), "-o", str(out), "--report", str(pdf), "-q").returncode == 0
+    finally:
+        os.umask(old)
+    for path in (out, pdf):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path.name  # readable by colleagues
+
+
+@pytest.mark.parametrize("args", [("frequencies", "--speed-hz", "10", "--n-balls", "0"),
+                                  ("frequencies", "--speed-hz", "-1"),
+                                  ("sweep", str(EXAMPLES / "sweeps" / "outer_width_speed.json"), "-o", "x.h5",
+                                   "--processes", "0")])
+def test_zero_where_a_positive_number_is_needed_is_refused(args):
+    done = bench(*args)
+    assert done.returncode == 2 and "must be positive" in done.stderr
+
+
+def test_serve_says_where_it_is_once_ready_and_ctrl_c_is_a_clean_exit(tmp_path):
+    import signal
+    import time
+
+    from tests.service import free_port, log_tail, spawn
+
+    port = free_port()
+    proc = spawn("serve", "--no-auth", "--port", str(port), "--workers", "1",
+                 "--database-url", f"sqlite:///{tmp_path / 'run.db'}")
+    try:
+        deadline = time.monotonic() + 180
+        while "bench: serving" not in log_tail(proc) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        line = next(t for t in log_tail(proc).splitlines() if t.startswith("bench: serving"))
+        assert f"http://127.0.0.1:{port}" in line and f"http://127.0.0.1:{port}/docs" in line and "1 workers" in line
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=90) == 0, log_tail(proc)

@@ -104,6 +104,7 @@ def test_analyze_reads_measured_formats(outer_result, tmp_path, kind):
         ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=3000)), [], "sample rate"),
         ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=3000)), ["--sample-rate", "1000", "--bearing", "7777"],
          "unknown bearing"),
+        ("time,acc\n0,1\n0.1,2\n0.2\n", [], "line 4: got 1 columns instead of 2"),  # a truncated file
     ],
 )
 def test_bad_signals_give_one_line_and_no_file(tmp_path, content, args, message):

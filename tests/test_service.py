@@ -335,14 +335,16 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
 
 def test_a_job_over_its_wall_time_limit_is_failed_and_old_signals_are_pruned(tmp_path):
     url = f"sqlite:///{tmp_path / 'limits.db'}"
-    proc, base = start_server(url, "--workers", "1", "--no-auth", job_time_limit="2")
+    proc, base = start_server(url, "--workers", "1", "--no-auth", job_time_limit="5")
     try:
         with httpx.Client(base_url=base, timeout=30) as c:
             done = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
             assert wait_for(c, done["id"])["status"] == "succeeded"
-            endless = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 50, "sample_rate": 10000}}
+            # About 4 s of simulation and as much again of analysis and report: over the 5 s limit.
+            endless = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
+                       "simulation": {"duration": 60, "sample_rate": 16000}}
             slow = wait_for(c, c.post("/v1/jobs", json={"scenario": endless}).json()["id"], timeout=60)
-            assert slow["status"] == "failed" and "wall-time limit of 2 s" in slow["error"] and slow["attempts"] == 1
+            assert slow["status"] == "failed" and "wall-time limit of 5 s" in slow["error"] and slow["attempts"] == 1
             follow = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
             assert wait_for(c, follow["id"])["status"] == "succeeded"  # the worker lived on
 

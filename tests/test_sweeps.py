@@ -134,7 +134,7 @@ def test_bench_sweep_runs_locally_on_two_processes_into_a_labelled_dataset(tmp_p
     from app.engine import simulate
 
     with h5py.File(out) as f:
-        assert f["signals/acc_sensor"].shape == (9, 10000) and f.attrs["sample_rate"] == 20000
+        assert f["signals/acc_sensor"].shape == (9, 20000) and f.attrs["sample_rate"] == 20000
         widths, speeds = f["labels/width"][:], f["labels/speed_hz"][:]
         assert [(m.scenario.defects[0].width, m.scenario.operation.speed_hz) for m in members] == list(zip(widths, speeds))
         assert list(f["labels/seed"][:]) == [m.scenario.simulation.seed for m in members]

@@ -63,7 +63,7 @@ def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base, t
         assert report.status_code == 200 and report.content.startswith(b"%PDF")
         assert c.get(f"/v1/jobs/{members[4]['job']['id']}/report.pdf").status_code == 404  # report: false
     with h5py.File(io.BytesIO(h5.content)) as f:
-        assert set(f["signals"]) == {"acc_sensor"} and f["signals/acc_sensor"].shape == (9, 10000)
+        assert set(f["signals"]) == {"acc_sensor"} and f["signals/acc_sensor"].shape == (9, 20000)
         rows = {k: f[f"labels/{k}"][:] for k in ("job_id", "width", "speed_hz", "seed", "location")}
         assert f.attrs["sample_rate"] == 20000 and json.loads(f.attrs["sweep"])["name"] == SWEEP["name"]
         with np.load(io.BytesIO(one.content)) as stored:
@@ -75,7 +75,7 @@ def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base, t
     expected = expand(SweepRequest.model_validate(SWEEP), 100)
     assert list(rows["seed"]) == [m.scenario.simulation.seed for m in expected]
     with np.load(io.BytesIO(npz.content)) as f:
-        assert f["signals__acc_x"].shape == (9, 10000) and list(f["labels__location"].astype(str)) == ["outer"] * 9
+        assert f["signals__acc_x"].shape == (9, 20000) and list(f["labels__location"].astype(str)) == ["outer"] * 9
 
 
     pdf = tmp_path / "sweep.pdf"

@@ -35,6 +35,18 @@ def _sample_rate(given: float | None, time: np.ndarray | None, source: str) -> f
     raise AnalysisError(f"{source} has no time column: its sample rate must be given")
 
 
+def _one_line(message: str) -> str:
+    """A parser's message on one line: numpy's "Some errors were detected! Line #4 (got 1 columns
+    instead of 2)" becomes "line 4: got 1 columns instead of 2" (the first such line, and how many)."""
+    import re
+
+    lines = re.findall(r"Line #(\d+) \((.*?)\)", message)
+    if lines:
+        more = f" (and {len(lines) - 1} more lines)" if len(lines) > 1 else ""
+        return f"line {lines[0][0]}: {lines[0][1]}{more}"
+    return " ".join(message.split())
+
+
 def _pick(columns: dict[str, np.ndarray], channel: str | None, source: str) -> str:
     names = [n for n in columns if n not in ("time", "omega")]
     if channel is None:
@@ -122,7 +134,7 @@ def read_signal(path: str | Path, channel: str | None = None, sample_rate: float
         raise
     except (OSError, ValueError, KeyError, UserWarning, EOFError, struct.error) as exc:
         # signals.SignalsFileError is a ValueError: not a zip, a lying header, over the limit
-        raise AnalysisError(f"cannot read {source}: {exc}") from None
+        raise AnalysisError(f"cannot read {source}: {_one_line(str(exc))}") from None
     name = _pick(columns, channel, source)
     fs = _sample_rate(rate, columns.get("time"), source)
     return Signal(np.asarray(columns[name], dtype=float), fs, name, columns.get("omega"))

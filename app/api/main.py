@@ -7,10 +7,11 @@ import time
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from app import __version__
-from app.api import problems
+from app.api import openapi, problems
 from app.api.routes import analyses, catalog, jobs, operations, sweeps
 from app.store.db import make_engine, session_factory
 from app.store.migrate import upgrade
@@ -61,15 +62,18 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True,
         yield
         engine.dispose()
 
-    app = FastAPI(title="Virtual bearing test bench", version=__version__, lifespan=lifespan,
-                  description="Submit bench scenarios, follow their jobs, download signals, results and reports.")
+    # Swagger UI and ReDoc from the package's own files: the docs work in a lab without internet.
+    app = FastAPIOffline(title="Virtual bearing test bench", version=__version__, lifespan=lifespan,
+                         description="Submit bench scenarios, follow their jobs, download signals, results and "
+                                     "reports. Every body, parameter and error is described here; the scenario's "
+                                     "fields with their units and bounds are in the Scenario schema.")
     app.state.auth = auth
     app.add_middleware(RequestLog)
     if allowed_hosts:
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)
 
     problems.install(app)
-    problems.install_openapi(app)
+    openapi.install(app)
     app.include_router(jobs.router)
     app.include_router(sweeps.router)
     app.include_router(sweeps.datasets)

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from fastapi import Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field, ValidationError
 from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException
 
-from app.scenario.errors import field_path
+from app.scenario.errors import error_location, field_path
 
 MEDIA_TYPE = "application/problem+json"
 TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
@@ -57,7 +56,7 @@ def problem_response(status: int, detail: str, instance: str, errors: list[dict]
 
 
 def validation_errors(exc: ValidationError, prefix: tuple = ()) -> list[dict]:
-    return [{"field": field_path(prefix + tuple(e["loc"])), "message": e["msg"]} for e in exc.errors()]
+    return [{"field": field_path(prefix + error_location(e)), "message": e["msg"]} for e in exc.errors()]
 
 
 def validated(model, data, prefix: tuple = ()):
@@ -123,30 +122,3 @@ def install(app) -> None:
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):
         return problem_response(500, "internal error", request.url.path)
-
-
-def install_openapi(app) -> None:
-    """Describe every 4xx/5xx answer as the problem document it is (FastAPI's default 422 schema
-    is replaced: this API never sends it)."""
-
-    def openapi() -> dict:
-        if app.openapi_schema is None:
-            schema = get_openapi(title=app.title, version=app.version, description=app.description,
-                                 routes=app.routes)
-            components = schema.setdefault("components", {}).setdefault("schemas", {})
-            for name in ("HTTPValidationError", "ValidationError"):
-                components.pop(name, None)
-            definitions = ProblemDocument.model_json_schema(ref_template="#/components/schemas/{model}")
-            components.update(definitions.pop("$defs", {}))
-            components["ProblemDocument"] = definitions
-            problem = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDocument"}}}
-            for operations in schema["paths"].values():
-                for operation in operations.values():
-                    for status, response in operation["responses"].items():
-                        if status[0] in "45":
-                            response["content"] = problem
-                            response["description"] = TITLES.get(int(status), response["description"])
-            app.openapi_schema = schema
-        return app.openapi_schema
-
-    app.openapi = openapi

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StringConstraints
 
 from app.views import JobView, SweepView, UtcDateTime
 from app.webhooks import CallbackUrl
@@ -19,8 +19,8 @@ class JobRequest(BaseModel):
     priority: StrictInt = Field(0, ge=-100, le=100, description="higher runs first")
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(
         default_factory=list, max_length=20, description="free labels to filter by (at most 20, 100 characters each)")
-    report: bool = Field(True, description="render the PDF report and figures (most of a job's time)")
-    cache: bool = Field(True, description="reuse the stored result of an identical earlier scenario "
+    report: StrictBool = Field(True, description="render the PDF report and figures (most of a job's time)")
+    cache: StrictBool = Field(True, description="reuse the stored result of an identical earlier scenario "
                                           "(same content, seed and engine version)")
     callback_url: CallbackUrl | None = None
 

@@ -27,8 +27,19 @@ def field_path(loc: tuple) -> str:
     return "".join(parts) or "scenario"
 
 
+def error_location(error: dict) -> tuple:
+    """Where a pydantic error is, as deep as it goes: a discriminated union's bad or missing tag
+    is the tag field itself (defects[0].location), not the whole entry."""
+    loc = tuple(error["loc"])
+    if error["type"] in ("union_tag_invalid", "union_tag_not_found"):
+        tag = str(error.get("ctx", {}).get("discriminator", "")).strip("'")
+        if tag:
+            loc += (tag,)
+    return loc
+
+
 def field_errors(error: ValidationError) -> list[FieldError]:
-    return [FieldError(field_path(tuple(e["loc"])), e["msg"]) for e in error.errors()]
+    return [FieldError(field_path(error_location(e)), e["msg"]) for e in error.errors()]
 
 
 def one_line(error: ValidationError) -> str:

@@ -25,8 +25,9 @@ from app.scenario.rig import Drive, Loading
 
 
 class _Model(BaseModel):
+    # Strict: "10" is no number and true no speed; an integer is still a valid float.
     model_config = ConfigDict(
-        extra="forbid", allow_inf_nan=False, populate_by_name=True, serialize_by_alias=True
+        extra="forbid", allow_inf_nan=False, populate_by_name=True, serialize_by_alias=True, strict=True
     )
 
 
@@ -217,7 +218,8 @@ class BallDefect(_Model):
 
 Defect = Annotated[Union[RaceDefect, BallDefect], Field(discriminator="location")]
 
-ProfilePoints = list[tuple[float, float]]
+# [time s, value] pairs, JSON arrays of two numbers.
+ProfilePoints = list[Annotated[list[float], Field(min_length=2, max_length=2)]]
 
 
 def _check_profile(points: ProfilePoints | None, what: str) -> ProfilePoints | None:
@@ -291,6 +293,9 @@ class Operation(_Model):
 MAX_STEPS_PER_SAMPLE = 4096
 
 
+MAX_DURATION = 86400.0  # s: a day of simulated time; a server's own limit is lower (app.scenario.limits)
+
+
 def record_window(record_from: float, duration: float, sample_rate: float) -> tuple[int, int]:
     """Output sample indices [first, end): every k with record_from <= k / sample_rate < duration."""
     first = math.ceil(record_from * sample_rate - 1e-9)
@@ -299,12 +304,13 @@ def record_window(record_from: float, duration: float, sample_rate: float) -> tu
 
 
 class SimulationSettings(_Model):
-    duration: float = Field(1.0, gt=0, description="total simulated time, s (the record ends here)")
+    duration: float = Field(1.0, gt=0, le=MAX_DURATION,
+                            description="total simulated time, s (the record ends here; a server may allow less)")
     sample_rate: float = Field(
         50000.0, ge=100, le=1e6, description="output sample rate, Hz; decimated with anti-aliasing"
     )
     record_from: float = Field(
-        0.0, ge=0, description="start of the record, s; the time before it is simulated and dropped"
+        0.0, ge=0, le=MAX_DURATION, description="start of the record, s; the time before it is simulated and dropped"
     )
     seed: int = Field(0, ge=0, lt=2**63, description="seed of random slip and measurement noise")
     internal_step: float | None = Field(

@@ -19,10 +19,19 @@ PAPER_POSITION_PER_NEWTON = 1.643e-5
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, populate_by_name=True, strict=True)
 
 
-class Controller(_Model):
+def _preset_filled(schema: dict) -> None:
+    """In the JSON schema nothing is required: the preset gives every field it leaves out."""
+    schema.pop("required", None)
+
+
+class _PresetModel(_Model):
+    model_config = ConfigDict(**_Model.model_config, json_schema_extra=_preset_filled)
+
+
+class Controller(_PresetModel):
     """A PID controller in the form of Modelica's Continuous.PID, with output limit and anti-windup.
 
     u = k (e + 1/T_i integral(e) + T_d s / (1 + s T_d / N_d) e), limited to +-output_limit; the
@@ -107,7 +116,7 @@ def _apply_preset(presets: dict[str, dict[str, Any]], data: Any) -> Any:
     return merged
 
 
-class Drive(_Model):
+class Drive(_PresetModel):
     """DC motor, torsional shaft and speed controller (eq. 43-47)."""
 
     preset: Literal["paper", "servo"] = Field(
@@ -146,7 +155,7 @@ class Drive(_Model):
         return self.shaft_shear_modulus * math.pi * d**4 / 32 / self.shaft_length
 
 
-class Loading(_Model):
+class Loading(_PresetModel):
     """Servo amplifier, servo valve, valve-controlled cylinder and load controller (eq. 48-58).
 
     The cylinder acts on the shaft through a load spring (the load path); the force in it is the

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Annotated, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, StringConstraints, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StringConstraints, ValidationError, model_validator
 
 from app.scenario.errors import field_path
 from app.scenario.limits import ScenarioLimits, check_limits
@@ -21,13 +21,13 @@ Value = Union[float, str, bool]  # what a parameter may take: a number, a design
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class Range(_Model):
     start: float = Field(description="first value (the lower bound for latin_hypercube and random)")
     stop: float = Field(description="last value (the upper bound)")
-    num: int | None = Field(None, ge=2, le=10_000, description="points of a factorial design, start and stop included")
+    num: StrictInt | None = Field(None, ge=2, le=10_000, description="points of a factorial design, start and stop included")
     scale: Literal["linear", "log"] = Field("linear", description="log: geometric spacing / log-uniform draws")
 
     @model_validator(mode="after")
@@ -54,8 +54,8 @@ class Parameter(_Model):
 
 class Design(_Model):
     type: Literal["factorial", "latin_hypercube", "random"] = "factorial"
-    samples: int | None = Field(None, ge=1, le=100_000, description="members of a latin_hypercube or random design")
-    seed: int = Field(0, ge=0, lt=2**63, description="seed of the design and of the members' simulation seeds")
+    samples: StrictInt | None = Field(None, ge=1, le=100_000, description="members of a latin_hypercube or random design")
+    seed: StrictInt = Field(0, ge=0, lt=2**63, description="seed of the design and of the members' simulation seeds")
 
     @model_validator(mode="after")
     def _samples(self) -> Design:
@@ -71,8 +71,8 @@ class SweepRequest(_Model):
     base: dict = Field(default_factory=dict, description="the scenario every member starts from")
     parameters: list[Parameter] = Field(min_length=1, max_length=20)
     design: Design = Field(default_factory=Design)
-    repetitions: int = Field(1, ge=1, le=1000, description="runs of each member, each with its own seed")
-    report: bool = Field(False, description="render the PDF report and figures of every member")
+    repetitions: StrictInt = Field(1, ge=1, le=1000, description="runs of each member, each with its own seed")
+    report: StrictBool = Field(False, description="render the PDF report and figures of every member")
     callback_url: CallbackUrl | None = None
     priority: StrictInt = Field(0, ge=-100, le=100)
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(default_factory=list,
@@ -153,6 +153,11 @@ def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = Sce
     """Every member scenario, validated and within ``limits``; raises :class:`SweepInvalid` naming
     each bad combination (and nothing is queued), or when the sweep is too large."""
     check_size(request, max_members)
+    try:  # the base is a scenario of its own: the report and the dataset read it
+        Scenario.model_validate(request.base)
+    except ValidationError as exc:
+        raise SweepInvalid([{"field": f"base.{field_path(tuple(e['loc']))}", "message": e["msg"]}
+                            for e in exc.errors()]) from None
     values = design_values(request)
     members, errors = [], []
     for index, point in enumerate(values):
@@ -160,9 +165,14 @@ def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = Sce
             document = copy.deepcopy(request.base)
             try:
                 for path, value in point.items():
-                    design.set_path(document, path, value)
-                document.setdefault("simulation", {})
-                document["simulation"]["seed"] = design.member_seed(request.design.seed, index, repetition)
+                    # A range's 12.0 is the integer 12 where the field wants one (the scenario is
+                    # strict: n_balls 12.5 is refused, 12.0 accepted as 12).
+                    whole = isinstance(value, float) and value.is_integer()
+                    design.set_path(document, path, int(value) if whole else value)
+                simulation = document.setdefault("simulation", {})
+                if not isinstance(simulation, dict):
+                    raise ValueError("simulation: an object is needed")
+                simulation["seed"] = design.member_seed(request.design.seed, index, repetition)
                 scenario = check_limits(Scenario.model_validate(document), limits)
             except ValueError as exc:  # a path the base cannot take, or the scenario's own checks
                 combination = ", ".join(f"{k}={v!r}" for k, v in point.items())

@@ -41,11 +41,16 @@ def _job(factory: Factory, job_id: str, caller: Caller) -> Job:
 
 
 @router.post("", status_code=202, response_model=JobView, summary="Submit a scenario",
+             description="A retried submission with the same `Idempotency-Key` header (at most 200 characters) "
+                         "returns the first job; with another body it is a 422.",
              responses=documented(400, 413, 415, 422, 429))
 async def submit_job(request: Request, response: Response, factory: Factory = Depends(get_factory),
-                     caller: Caller = Depends(get_caller),
-                     idempotency_key: str | None = Header(None, max_length=200)) -> JobView:
+                     caller: Caller = Depends(get_caller)) -> JobView:
     settings = get_settings()
+    idempotency_key = request.headers.get("idempotency-key")
+    if idempotency_key is not None and not 0 < len(idempotency_key) <= 200:
+        message = "1 to 200 characters"
+        raise Problem(422, f"Idempotency-Key: {message}", [{"field": "Idempotency-Key", "message": message}])
     raw = await read_json_body(request, settings)
     payload = validated(JobRequest, raw)
     await run_in_threadpool(check_callback, payload.callback_url, settings)
@@ -162,15 +167,21 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
         import h5py
 
         with h5py.File(buffer, "w") as h5:
+            units = stored.metadata.get("units", {})
             for name, values in data.items():
-                h5.create_dataset(name, data=values, compression="gzip")
+                dataset = h5.create_dataset(name, data=values, compression="gzip")
+                known = describe(name)
+                dataset.attrs["unit"] = units.get(name) or (known.unit if known else "")
+                if known:
+                    dataset.attrs["description"] = known.description
             for name, text in extras.items():
                 h5.attrs[name] = str(text)
         media = "application/x-hdf5"
     else:
         from scipy.io import savemat
 
-        savemat(buffer, {k: v.astype(float) for k, v in data.items()})
+        # MATLAB names: letters, digits, underscores; the scenario and metadata as JSON strings.
+        savemat(buffer, {**{k: v.astype(float) for k, v in data.items()}, **extras})
         media = "application/octet-stream"
     return Response(buffer.getvalue(), media_type=media,
                     headers={"Content-Disposition": f'attachment; filename="{job_id}.{format}"'})
@@ -212,3 +223,14 @@ def get_deliveries(job_id: str, factory: Factory = Depends(get_factory),
                    caller: Caller = Depends(get_caller)) -> list[DeliveryView]:
     _job(factory, job_id, caller)
     return [DeliveryView.of(c) for c in delivery.deliveries(factory, "job", job_id)]
+
+
+def describe(name: str):
+    """The channel's unit and description, None for a name the engine does not record (a measured
+    signal's own column)."""
+    from app.scenario.channels import describe_channel
+
+    try:
+        return describe_channel(name)
+    except (KeyError, ValueError):
+        return None

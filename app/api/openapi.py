@@ -1,0 +1,84 @@
+"""The OpenAPI schema as clients need it: every request body with its schema and an example,
+every error as the problem document it is, and the bearer key."""
+
+from __future__ import annotations
+
+
+from fastapi.openapi.utils import get_openapi
+from pydantic import BaseModel
+
+from app.api.problems import TITLES, ProblemDocument
+from app.api.schemas import JobRequest
+from app.scenario.models import Scenario
+from app.sweeps.models import SweepRequest
+
+# The paper's case A (outer race), shortened to 1 s: what Swagger's "Try it out" sends as it is.
+CASE_A = {"name": "paper case A: outer race defect",
+          "defects": [{"location": "outer", "angle_deg": 270, "width": 0.001, "length": 0.0003, "depth": 0.0006}],
+          "operation": {"mode": "prescribed", "speed_hz": 10, "load_n": -30000},
+          "simulation": {"duration": 1.0, "sample_rate": 10000, "seed": 0}}
+SWEEP = {"name": "outer-race spall width x shaft speed", "base": {**CASE_A, "name": ""},
+         "parameters": [{"path": "defects[0].width", "values": [0.0005, 0.001, 0.002]},
+                        {"path": "operation.speed_hz", "range": {"start": 10, "stop": 30, "num": 3}}],
+         "design": {"type": "factorial", "seed": 7}}
+
+
+class JobSubmission(JobRequest):
+    """The body of ``POST /v1/jobs``: a scenario and how to run it."""
+
+    scenario: Scenario
+
+
+class SweepSubmission(SweepRequest):
+    """The body of ``POST /v1/sweeps``: a base scenario, the parameters to vary, a design."""
+
+    base: Scenario
+
+
+PUBLIC = ("/healthz", "/v1/bearings", "/v1/bearings/{designation}")
+# Routes that read their JSON body themselves (to bound it before parsing): their documented body.
+BODIES: dict[tuple[str, str], tuple[type[BaseModel], dict]] = {
+    ("/v1/jobs", "post"): (JobSubmission, {"scenario": CASE_A, "tags": ["paper"]}),
+    ("/v1/sweeps", "post"): (SweepSubmission, SWEEP),
+}
+
+
+def _components(model: type[BaseModel]) -> dict:
+    """The model's JSON schema and every schema it refers to, as components."""
+    schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+    definitions = schema.pop("$defs", {})
+    definitions[model.__name__] = schema
+    return definitions
+
+
+def install(app) -> None:
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            schema = get_openapi(title=app.title, version=app.version, description=app.description,
+                                 routes=app.routes)
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            # FastAPI's default 422 schema is replaced: this API never sends it.
+            for name in ("HTTPValidationError", "ValidationError"):
+                components.pop(name, None)
+            components.update(_components(ProblemDocument))
+            problem = {"application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDocument"}}}
+            for operations in schema["paths"].values():
+                for operation in operations.values():
+                    for status, response in operation["responses"].items():
+                        if status[0] in "45":
+                            response["content"] = problem
+                            response["description"] = TITLES.get(int(status), response["description"])
+            for (path, method), (model, example) in BODIES.items():
+                components.update(_components(model))
+                schema["paths"][path][method]["requestBody"] = {"required": True, "content": {"application/json": {
+                    "schema": {"$ref": f"#/components/schemas/{model.__name__}"}, "example": example}}}
+            schema["components"]["securitySchemes"] = {"bearer": {
+                "type": "http", "scheme": "bearer", "description": "an API key (bench keys create NAME)"}}
+            schema["security"] = [{"bearer": []}]
+            for path in PUBLIC:  # answered without a key
+                for operation in schema["paths"].get(path, {}).values():
+                    operation["security"] = []
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi
