@@ -112,3 +112,43 @@ def test_downloads_carry_units_scenario_and_metadata_and_links_follow_the_state(
         mat.write_bytes(bench.request("GET", f"/v1/jobs/{job.id}/signals", params={"format": "mat"}).content)
         stored = loadmat(mat)
         assert "client test" in str(stored["scenario"]) and "engine_version" in str(stored["metadata"])
+
+
+def test_a_client_generated_from_the_schema_submits_and_follows_a_job(server, tmp_path):
+    # openapi-python-client, a maintained generator, from the running server's own schema.
+    import importlib
+    import json
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import httpx
+
+    base, key = server
+    (tmp_path / "openapi.json").write_text(json.dumps(httpx.get(f"{base}/openapi.json").json()))
+    generator = Path(sys.executable).parent / "openapi-python-client"
+    done = subprocess.run([str(generator), "generate", "--path", "openapi.json", "--meta", "none", "--output-path",
+                           "generated_bench"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    sys.path.insert(0, str(tmp_path))
+    try:
+        generated = importlib.import_module("generated_bench")
+        submit = importlib.import_module("generated_bench.api.jobs.submit_job_v1_jobs_post")
+        get_job = importlib.import_module("generated_bench.api.jobs.get_job_v1_jobs_job_id_get")
+        models = importlib.import_module("generated_bench.models")
+        client = generated.AuthenticatedClient(base_url=base, token=key)
+        body = models.JobSubmission.from_dict({"scenario": {**SCENARIO, "name": "generated"}, "tags": ["gen"]})
+        answer = submit.sync_detailed(client=client, body=body)
+        assert answer.status_code == 202, answer.content
+        job = answer.parsed
+        deadline = time.monotonic() + 300
+        while job.status in ("queued", "running") and time.monotonic() < deadline:
+            time.sleep(0.3)
+            job = get_job.sync(job_id=job.id, client=client)
+        assert job.status == "succeeded"
+        refused = submit.sync_detailed(client=client, body=models.JobSubmission.from_dict(
+            {"scenario": {"defects": [{"location": "outer", "width": 0.05}]}}))
+        assert refused.status_code == 422 and refused.parsed.errors[0].field == "scenario.defects[0].width"
+    finally:
+        sys.path.remove(str(tmp_path))
