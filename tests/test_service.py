@@ -285,9 +285,14 @@ def test_bad_bodies_and_parameters_are_refused_precisely(server):
 def test_stopping_serve_stops_its_workers(tmp_path):
     url = f"sqlite:///{tmp_path / 'stop.db'}"
     proc, base = start_server(url, "--workers", "2", "--no-auth")
-    time.sleep(2)  # the workers are up
-    group = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
-    assert len(group) >= 4  # serve, the supervisor, two workers (spawn may add a resource tracker)
+
+    def group() -> list[str]:
+        return subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+
+    deadline = time.monotonic() + 120  # serve, the supervisor, two workers (spawn may add a resource tracker)
+    while len(group()) < 4 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(group()) >= 4, group()
     proc.send_signal(signal.SIGTERM)  # the main process only, as a service manager would
     proc.wait(timeout=60)
     deadline = time.monotonic() + 30
