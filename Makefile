@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-stamp
 EXTRAS ?= test
 SPEC := .$(if $(EXTRAS),[$(EXTRAS)])
 
-.PHONY: install kernels run test bench figures clean
+.PHONY: install kernels system-packages run test bench figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required"'
@@ -32,7 +32,20 @@ kernels: install
 run: kernels
 	@$(VENV)/bin/bench serve --no-auth --host 127.0.0.1 --port 8000
 
-test: kernels
+# Debian packages the tests use, installed where missing (as root, with apt-get): poppler-utils
+# (pdftoppm, pdfinfo) to check the reports, chromium and chromium-driver for the browser test of
+# the API docs.  Elsewhere it only says what is missing; the tests that need it are then skipped.
+SYSTEM_PACKAGES := poppler-utils:pdftoppm chromium:chromium chromium-driver:chromedriver
+system-packages:
+	@missing=""; for entry in $(SYSTEM_PACKAGES); do \
+	    command -v $${entry#*:} >/dev/null 2>&1 || missing="$$missing $${entry%%:*}"; done; \
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian packages:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	else echo "missing Debian packages:$$missing (install them to run every test)"; fi
+
+test: kernels system-packages
 	$(PY) -m pytest -q
 
 bench: install

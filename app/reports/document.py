@@ -14,15 +14,14 @@ from app.analysis.analyze import Analysis
 from app.analysis.envelope import amplitude_spectrum
 from app.analysis.faults import DEFECT_FAMILIES
 from app.reports.figures import (
-    kurtogram_figure, math_text, operating_figure, ses_comparison_figure, ses_figure, spectrum_figure,
-    tex_unit, time_trace_figure,
+    SIZE, kurtogram_figure, math_text, operating_figure, ses_comparison_figure, ses_figure,
+    spectrum_figure, tex_unit, time_trace_figure,
 )
 
 # Fixed metadata: the same input gives the same bytes.
 PDF_METADATA = {"Creator": "bearing-bench", "Producer": "bearing-bench", "CreationDate": None, "ModDate": None}
 PNG_METADATA = {"Software": None}
 DPI = 100
-PAGE = (11.69, 8.27)  # inches: every page A4 landscape, the figures too (a 1169 x 827 PNG at 100 dpi)
 
 
 @dataclass
@@ -125,7 +124,7 @@ def _table(ax, rows, col_widths, font=8.5, header=None):
 def summary_page(report: ReportInput) -> Figure:
     """Page 1 (A4 landscape, as every page): diagnosis, scenario, families, frequencies, metrics."""
     a = report.analysis
-    fig = Figure(figsize=PAGE)
+    fig = Figure(figsize=SIZE)
     title = textwrap.wrap(report.title, 90, max_lines=2, placeholder=" …")
     fig.text(0.04, 0.965, "\n".join(title), fontsize=13, weight="bold", va="top")
     d = a.diagnosis

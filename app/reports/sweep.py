@@ -12,7 +12,8 @@ import numpy as np
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
-from app.reports.document import PAGE, PDF_METADATA, _table
+from app.reports.document import PDF_METADATA, _table
+from app.reports.figures import SIZE
 from app.store.status import JobStatus
 
 TRUE_FAMILY = {"outer": "BPFO", "inner": "BPFI", "ball": "2xBSF"}
@@ -70,7 +71,7 @@ def parameter_figure(members: list[MemberOutcome], paths: list[str], log_paths: 
     """One column per numeric swept parameter (at most three), one row per measure; colour: the
     next parameter's value; filled circle: diagnosis right, cross: wrong."""
     numeric = [p for p in paths if _numeric(members, p)][:3]
-    fig = Figure(figsize=PAGE, layout="constrained")
+    fig = Figure(figsize=SIZE, layout="constrained")
     if not numeric:
         fig.text(0.5, 0.5, "no numeric parameter to plot", ha="center")
         return fig
@@ -125,7 +126,7 @@ def member_pages(title: str, details: list[tuple[str, str]], members: list[Membe
               "probability [-]", "SES line 1 [dB]", "right"]
     pages = []
     for start in range(0, max(len(rows), 1), ROWS_PER_PAGE):
-        fig = Figure(figsize=PAGE)
+        fig = Figure(figsize=SIZE)
         top = 0.97
         if start == 0:
             fig.text(0.06, top, "\n".join(textwrap.wrap(title, 90)), fontsize=12, weight="bold", va="top")
