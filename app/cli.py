@@ -144,12 +144,13 @@ def _write_report(report, args) -> None:
     """The PDF and the PNG figures of a report, if asked for (PDF written atomically)."""
     if report is None:
         return
-    from app.reports import write_pdf, write_pngs
+    from app.reports import report_figures, write_pdf, write_pngs
 
+    figures = report_figures(report)  # built once for both
     if args.report:
-        _write_atomically(Path(args.report), lambda tmp: write_pdf(report, tmp))
+        _write_atomically(Path(args.report), lambda tmp: write_pdf(report, tmp, figures))
     if args.figures:
-        write_pngs(report, args.figures)
+        write_pngs(report, args.figures, figures)
 
 
 def cmd_analyze(args: argparse.Namespace) -> None:

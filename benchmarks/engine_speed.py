@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 from app.engine import simulate
 from app.engine.equilibrium import static_equilibrium
-from app.engine.model import build_model
+from app.engine.model import R_DEPTH, R_SPAN, R_START, build_model
 from app.scenario import load_scenario
 
 SCENARIO = {
@@ -49,10 +49,12 @@ def baseline(duration: float, fs: float):
     mr, rr, kr = 1.0, 9424.8, 8.8826e9
     kb, nb, db, dp, g, load = 1.89e10, 9, 0.00794, 0.03932, 9.80665, -30000.0
     omega_c = (1 - db / dp) * 2 * math.pi * 10 / 2
-    span = 2 * math.asin(0.001 / (dp + db))
-    depth = min(0.0006, db / 2 - math.sqrt((db / 2) ** 2 - 0.0005**2))
-    start = math.radians(270)
     base = 2 * np.pi * np.arange(nb) / nb
+    # The defect's span and depth as the model derives them from the scenario (the depth is the
+    # ball's drop into the spall against the race's curvature, docs/model.md); the Hr2 sine
+    # profile below is the paper's.
+    model = build_model(load_scenario(SCENARIO))
+    start, span, depth = model.race_defects[0, [R_START, R_SPAN, R_DEPTH]]
 
     def contact(t, xs, ys, xp, yp):
         theta = base + omega_c * t
@@ -72,8 +74,6 @@ def baseline(duration: float, fs: float):
                 (-mp * g - (rp + rr) * vyp - (kp + kr) * yp + rr * vyb + kr * yb + fy) / mp,
                 (-mr * g - rr * (vyb - vyp) - kr * (yb - yp)) / mr]
 
-    scenario = load_scenario(SCENARIO)
-    model = build_model(scenario)
     offsets = model.ball_base_angles.copy()
     y0 = static_equilibrium(model, load, offsets, np.cos(offsets), np.sin(offsets))[:10]
     t_eval = np.arange(round(duration * fs)) / fs

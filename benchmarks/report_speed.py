@@ -10,7 +10,7 @@ from pathlib import Path
 
 from app.analysis import analyze_result
 from app.engine import simulate
-from app.reports import report_for_simulation, write_pdf, write_pngs
+from app.reports import report_figures, report_for_simulation, write_pdf, write_pngs
 
 
 def main():
@@ -25,16 +25,19 @@ def main():
     analysis = analyze_result(result)
     analysed = time.perf_counter()
     report = report_for_simulation(result, analysis=analysis)
+    figures = report_figures(report)
+    built = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
-        pages = write_pdf(report, Path(folder) / "report.pdf")
+        pages = write_pdf(report, Path(folder) / "report.pdf", figures)
         rendered = time.perf_counter()
-        write_pngs(report, folder)
+        write_pngs(report, folder, figures)
         pngs = time.perf_counter()
     n = result["acc_sensor"].size
     print(f"{args.duration:g} s at 50 kHz ({n} samples), inner-race defect, channel acc_sensor:")
-    print(f"| step | wall s |\n|---|---|")
+    print("| step | wall s |\n|---|---|")
     print(f"| analysis (kurtogram, SES, fault families, metrics) | {analysed - started:.2f} |")
-    print(f"| PDF report, {pages} pages | {rendered - analysed:.2f} |")
+    print(f"| figures built (once, shared by the PDF and the PNGs) | {built - analysed:.2f} |")
+    print(f"| PDF report, {pages} pages | {rendered - built:.2f} |")
     print(f"| PNG figures | {pngs - rendered:.2f} |")
     print(f"| total | {pngs - started:.2f} |")
     print(f"(simulation itself: {result.wall_time:.2f} s)")

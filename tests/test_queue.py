@@ -274,3 +274,25 @@ def test_the_blob_migration_moves_stored_signals_and_back(database_url):
         assert connection.execute(text("SELECT signals FROM results ORDER BY job_id")).scalars().all() == [
             b"same", b"same", b"other"]
     engine.dispose()
+
+
+def test_jobs_added_together_reuse_stored_results_of_their_own_team_only(database, monkeypatch):
+    from app.engine import ENGINE_VERSION
+    from app.jobs import cache
+
+    _, factory = database
+    first, _ = queue.submit(factory, SCENARIO, report=False, team="lab")
+    queue.claim(factory, "w", 30)
+    assert queue.complete(factory, first.id, "w", summary={}, signals=b"s", sample_rate=1.0,
+                          engine_version=ENGINE_VERSION)
+    other = load_scenario({"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01, "seed": 9}})
+    monkeypatch.setattr(cache, "HASHES_PER_QUERY", 1)  # one scenario per query: the chunks are joined
+    jobs = [queue.new_job(SCENARIO, team="lab", report=False), queue.new_job(other, team="lab", report=False),
+            queue.new_job(SCENARIO, team="elsewhere", report=False), queue.new_job(SCENARIO, team="lab", report=False)]
+    with factory() as session, session.begin():
+        queue.add_jobs(session, jobs)
+    with factory() as session:
+        stored = {job.id: session.get(Job, job.id) for job in jobs}
+        assert [(stored[j.id].status, stored[j.id].cached_from) for j in jobs] == [
+            ("succeeded", first.id), ("queued", None), ("queued", None), ("succeeded", first.id)]
+        assert stored[jobs[0].id].scenario_hash == SCENARIO.content_hash()

@@ -7,95 +7,127 @@ RK4.  Because the stiff, linear modes (the resonator at ~16 kHz, the torsional s
 the step is set by N, i.e. by the contact's nonlinearity and the defects: 20 us instead of RK4's
 5 us, within 1 % RMS of a 4x finer step (docs/validation.md).
 
-One step of h from (t, y), each N an evaluation of :func:`derivatives` minus L times the state:
+One step of h from (t, y), each N an evaluation of :func:`derivatives` minus L times the state
+(:func:`remainder`):
 
     a  = e^{hL/2} y + P2 N(t, y)
     b  = e^{hL/2} y + P2 N(t + h/2, a)
     c  = e^{hL/2} a + P2 (2 N(t + h/2, b) - N(t, y))
+       = e^{hL} y + C1 N(t, y) + 2 P2 N(t + h/2, b),   C1 = e^{hL/2} P2 - P2
     y' = e^{hL} y + B1 N(t, y) + B2 (N(t + h/2, a) + N(t + h/2, b)) + B4 N(t + h, c)
 
-The matrices are precomputed for h (``ExponentialOperators``) and applied as dense diagonal
-blocks; the forcing matrices skip the displacement columns, where N is zero.  Slip, recording and
-the divergence check are the RK4 kernel's (``app.engine.kernel``).
+(the second form of c shares e^{hL} y with y': two products with a state per step, not three).
+
+The matrices are precomputed for h (``ExponentialOperators``) and applied block by block: the
+bearing's horizontal and vertical motion, the torsional shaft, a scalar for the rest; the
+forcing matrices skip the displacement columns, where N is zero.  Between defect edges the
+kernel neither searches for edges nor, while no ball is on a defect, evaluates the defects
+(``edges.edge_clearance``).  Slip, recording and the divergence check are the RK4 kernel's
+(``app.engine.kernel``); ``docs/performance.md`` (issue 18) says what each of these bought.
 """
 
 import math
 
 from numba import njit
 
-from app.engine.edges import first_edge
+from app.engine.edges import edge_clearance, first_edge
 from app.engine.kernel import (
     N_STATE, N_STATE_BENCH, STATUS_OK, derivatives, derivatives_inline, load_spring_force, profile_value,
     record_sample, rk4_stages, state_status, update_slip,
 )
-from app.engine.model import P_BENCH, P_MAX_DISPLACEMENT
-from app.engine.splitting import N_BEARING, TORSION
-
-TORSION_START, TORSION_END = TORSION.start, TORSION.stop
+from app.engine.model import P_BENCH, P_G, P_MAX_DISPLACEMENT, P_SLIP_MODE, SLIP_OFF
+from app.engine.splitting import (
+    HORIZONTAL, HORIZONTAL_AT, N_BEARING, REST_AT, TORSION, TORSION_AT, VERTICAL, VERTICAL_AT,
+)
 
 # Rows of the operator arrays (see splitting.ExponentialOperators).
 M_E, M_E2 = 0, 1
-M_P2, M_B1, M_B2, M_B4 = 0, 1, 2, 3
+M_P2, M_B1, M_B2, M_B4, M_C1 = 0, 1, 2, 3, 4
 FIRST_FORCED = 5  # N is zero in the displacement rows 0-4
 EDGE_GAP = 1e-6  # of h: how far before and after its edge a piece ends and the next begins
 
 
-# The products' bounds are compile-time constants (N_BEARING, TORSION): the compiler unrolls and
-# vectorises them, which it did not for bounds read from an array (0.061 against 0.11 s per
-# simulated second in prescribed mode).
+# Where N is not zero in each bearing block: from its first velocity (the blocks list their
+# displacements first).
+HORIZONTAL_FORCED = next(i for i, state in enumerate(HORIZONTAL) if state >= FIRST_FORCED)
+VERTICAL_FORCED = next(i for i, state in enumerate(VERTICAL) if state >= FIRST_FORCED)
+
+
+# The blocks' states, sizes and offsets are compile-time constants (tuples and integers of
+# ``splitting``): the compiler unrolls the products.
 @njit(cache=True, error_model="numpy", inline="always")
-def add_block(MT, m, x, out, start, first, end, sign):
-    """out[start:end] += sign M[m, start:end, first:end] x[first:end], column by column from the
-    transposed MT: the inner loop runs down a contiguous column, which vectorises."""
-    for k in range(first, end):
-        xk = sign * x[k]
-        for r in range(start, end):
-            out[r] += MT[m, k, r] * xk
+def add_block(M, m, x, out, states, at, first, sign):
+    """out[states] += sign B x[states] for the block B of ``states`` stored row by row at ``at``
+    in the packed operator M[m], from its column ``first`` (the others being zero in x).
+
+    Row by row, each a sum in a register: column by column, every term was a store and a reload
+    of ``out``, which the compiler cannot keep in a register (it may alias x or M).
+    """
+    size = len(states)
+    for a in range(size):
+        total = 0.0
+        for b in range(first, size):
+            total += M[m, at + a * size + b] * x[states[b]]
+        out[states[a]] += sign * total
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def add_rest(MT, m, x, out, sign):
+def add_rest(M, m, x, out, sign):
     """out += sign M[m] x over the states after the bearing's: the torsional shaft's block in
-    bench mode, the diagonal for every other state."""
+    bench mode, the scalar of the states outside the blocks for the others."""
+    c = sign * M[m, REST_AT]
     if x.size == N_STATE:
-        out[N_BEARING] += sign * MT[m, N_BEARING, N_BEARING] * x[N_BEARING]
+        out[N_BEARING] += c * x[N_BEARING]
         return
-    for r in range(N_BEARING, TORSION_START):
-        out[r] += sign * MT[m, r, r] * x[r]
-    add_block(MT, m, x, out, TORSION_START, TORSION_START, TORSION_END, sign)
-    for r in range(TORSION_END, N_STATE_BENCH):
-        out[r] += sign * MT[m, r, r] * x[r]
+    for r in range(N_BEARING, TORSION[0]):
+        out[r] += c * x[r]
+    add_block(M, m, x, out, TORSION, TORSION_AT, 0, sign)
+    for r in range(TORSION[-1] + 1, N_STATE_BENCH):
+        out[r] += c * x[r]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def add_product(MT, m, x, out, first, sign):
-    """out += sign M[m] x: the bearing's block from column ``first`` (FIRST_FORCED for values of
-    N, which is zero in the displacement rows), then the other states (:func:`add_rest`)."""
-    add_block(MT, m, x, out, 0, first, N_BEARING, sign)
-    add_rest(MT, m, x, out, sign)
+def add_forcing(M, m, x, out, scale):
+    """out += scale M[m] x for a value x of N, which is zero in the bearing's displacement rows."""
+    add_block(M, m, x, out, HORIZONTAL, HORIZONTAL_AT, HORIZONTAL_FORCED, scale)
+    add_block(M, m, x, out, VERTICAL, VERTICAL_AT, VERTICAL_FORCED, scale)
+    add_rest(M, m, x, out, scale)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def product(MT, m, x, out):
+def product(M, m, x, out):
     """out = M[m] x."""
     for r in range(x.size):
         out[r] = 0.0
-    add_product(MT, m, x, out, 0, 1.0)
+    add_block(M, m, x, out, HORIZONTAL, HORIZONTAL_AT, 0, 1.0)
+    add_block(M, m, x, out, VERTICAL, VERTICAL_AT, 0, 1.0)
+    add_rest(M, m, x, out, 1.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def remainder(dydt, y, LT, out):
-    """N = f - L y, from f in ``dydt``; zero in the displacement rows, where f and L y are both
-    the velocities (``splitting.linear_part`` makes those rows of L exact)."""
-    for r in range(y.size):
-        out[r] = dydt[r]
-    for k in range(N_BEARING):  # the bearing's velocity rows
-        yk = y[k]
-        for r in range(FIRST_FORCED, N_BEARING):
-            out[r] -= LT[0, k, r] * yk
+def remainder(dydt, y, fx, fy, load, p, L, contact, out):
+    """N = f - L y, from f in ``dydt`` and the contact force (fx, fy) and radial load it came with.
+
+    In the bearing's rows in closed form, without the product L y: f holds the supports' springs
+    and dampers, which L holds exactly, and the contact force, of which L holds the linear part
+    (K_xx, K_yy) = ``contact[:2]`` (``splitting.linear_part``).  What is left is the contact's
+    residual, the load and gravity, over the masses (``contact[2:]`` = 1/m_s, 1/m_p, so that no
+    division is left here); N is zero in the displacement rows.
+    """
+    g = p[P_G]
+    rx = fx - contact[0] * (y[0] - y[2])
+    ry = fy - contact[1] * (y[1] - y[3])
     for r in range(FIRST_FORCED):
         out[r] = 0.0
-    add_rest(LT, 0, y, out, -1.0)
+    out[5] = -rx * contact[2]
+    out[6] = (load - ry) * contact[2] - g
+    out[7] = rx * contact[3]
+    out[8] = ry * contact[3] - g
+    out[9] = -g
+    for r in range(N_BEARING, y.size):
+        out[r] = dydt[r]
+    if y.size == N_STATE_BENCH:  # L is zero outside its blocks
+        add_block(L, 0, y, out, TORSION, TORSION_AT, 0, -1.0)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -116,8 +148,8 @@ def rk4_span(t, length, rk4_step, y, work, p, q, speed_t, speed_v, load_t, load_
 # Not inlined, nor is rk4_span: edges are rare (about a hundred a second), and inlining them into
 # the kernel made its first compilation take minutes instead of seconds.
 @njit(cache=True, error_model="numpy", _nrt=False)
-def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, p, q, speed_t, speed_v, load_t,
-              load_v, race, balldef, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, release,
+def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, rig_rows, p, q, speed_t, speed_v,
+              load_t, load_v, race, balldef, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, release,
               force, aux):
     """One step of h across defect edges (``app.engine.edges``) by RK4 steps of at most
     ``rk4_step``, in pieces that end at the edges: each jump is located, not stepped over.  ``f``
@@ -160,28 +192,30 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, 
         tmp[10] -= 2.0 * gap * f[10]
         fx, fy, load, omega = derivatives(t + done, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1, aux)
-        record_sample(jumps, 1, tmp, k1, fx, fy, load, omega, aux, release, force, rig_rows)
+        record_sample(jumps, 1, columns, tmp, k1, fx, fy, load, omega, aux, release, force, rig_rows)
         # A ball that has entered or left the load zone takes its new slip offset here.
         load_now = load_spring_force(y, q) if p[P_BENCH] > 0.0 else profile_value(t + done, load_t, load_v)
         update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t + done, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, f, aux)
-        record_sample(jumps, 2, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
+        record_sample(jumps, 2, columns, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
         at = done / h - EDGE_GAP  # the edge, as a fraction of the step
         for r in range(averaged.size):
-            jump = averaged[r] * (jumps[r, 2] - jumps[r, 1])
+            jump = averaged[r] * (jumps[2, r] - jumps[1, r])
             if at < 0.5:
-                record[r, i] += (0.5 - at) * jump
+                record[i, r] += (0.5 - at) * jump
             else:
-                jumps[r, 0] -= (at - 0.5) * jump
+                jumps[0, r] -= (at - 0.5) * jump
 
 
-@njit(cache=True, error_model="numpy", nogil=True, _nrt=False)  # heartbeat threads run meanwhile
+@njit(cache=True, error_model="numpy", nogil=True, _nrt=False, fastmath={"contract", "nsz", "arcp"})
 def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                 base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record,
-                                rig_rows, L, state_ops, forcing_ops, rk4_step, averaged, work, ball_work, jumps, aux):
-    """As :func:`app.engine.rk4.integrate_chunk`, by ETDRK4 steps with the operators
-    ``L`` (as a [1, n, n] array), ``state_ops`` and ``forcing_ops`` of ``splitting.ExponentialOperators``."""
+                                columns, rig_rows, L, contact, state_ops, forcing_ops, rk4_step, averaged, work, ball_work,
+                                jumps, aux):
+    """As :func:`app.engine.rk4.integrate_chunk`, by ETDRK4 steps with the packed operators ``L``
+    (as a [1, PACKED] array), ``state_ops`` and ``forcing_ops`` and the ``contact`` of
+    ``splitting.ExponentialOperators``."""
     n = y.size
     f, n1, n2, n3, n4 = work[0], work[1], work[2], work[3], work[4]
     ey, a, b, c, w = work[5], work[6], work[7], work[8], work[9]  # ey = e^{hL/2} y, for a and b
@@ -190,58 +224,77 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
     limit = p[P_MAX_DISPLACEMENT]
     half = 0.5 * h
     pending = True  # a correction may be waiting from the previous chunk (jumps[0] is zero if not)
+    # No edge lies within ``clearance`` of shaft angle ``clear_from``, and there a ball is on a
+    # defect if ``engaged`` (edges.edge_clearance); with slip the offsets move, and every step is
+    # checked.  A step in the clear with no ball on a defect leaves the defects out of its
+    # right-hand sides (``race[:on]``, ``balldef[:on]`` with on = 0): they release nothing.
+    fixed_offsets = int(p[P_SLIP_MODE]) == SLIP_OFF
+    clear_from, clearance, engaged = 0.0, -1.0, True
     for i in range(n_steps):
         t = (step0 + i) * h
         load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
         update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
-        fx, fy, load, omega = derivatives_inline(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                                                 offsets, cos_off, sin_off, release, force, f, aux)
-        record_sample(record, i, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
+        cleared = abs(y[10] - clear_from) < clearance
+        on_race, on_ball = race.shape[0], balldef.shape[0]
+        if cleared and not engaged:
+            on_race, on_ball = 0, 0
+        active_race, active_ball = race[:on_race], balldef[:on_ball]
+        fx, fy, load, omega = derivatives_inline(t, y, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        record_sample(record, i, columns, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
         if pending:  # a jump in this sample's cell, located in the step before (edge_step)
             for r in range(averaged.size):
-                record[r, i] += jumps[r, 0]
-                jumps[r, 0] = 0.0
+                record[i, r] += jumps[0, r]
+                jumps[0, r] = 0.0
             pending = False
-        if first_edge(y[10], f[10] * h, p, race, balldef, offsets, base) <= 1.0:
-            edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, rig_rows, p, q, speed_t, speed_v,
-                      load_t, load_v, race, balldef, base, eps_table, in_zone, passes, eps, offsets, cos_off,
+        advance = f[10] * h
+        if cleared and abs(y[10] - clear_from) + abs(advance) < clearance:
+            pass
+        elif first_edge(y[10], advance, p, race, balldef, offsets, base) > 1.0:
+            if fixed_offsets:
+                clear_from = y[10]
+                clearance, engaged = edge_clearance(y[10], p, race, balldef, offsets)
+        else:
+            clearance = -1.0
+            edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, rig_rows, p, q, speed_t,
+                      speed_v, load_t, load_v, race, balldef, base, eps_table, in_zone, passes, eps, offsets, cos_off,
                       sin_off, release, force, aux)
             pending = True
             status = state_status(y, limit)
             if status != STATUS_OK:
                 return status, i + 1
             continue
-        remainder(f, y, L, n1)
+        remainder(f, y, fx, fy, load, p, L, contact, n1)
 
         product(state_ops, M_E2, y, ey)
         for k in range(n):
             a[k] = ey[k]
-        add_product(forcing_ops, M_P2, n1, a, FIRST_FORCED, 1.0)
-        derivatives_inline(t + half, a, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                           offsets, cos_off, sin_off, release, force, f, aux)
-        remainder(f, a, L, n2)
+        add_forcing(forcing_ops, M_P2, n1, a, 1.0)
+        fx, fy, load, omega = derivatives_inline(t + half, a, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        remainder(f, a, fx, fy, load, p, L, contact, n2)
 
         for k in range(n):
             b[k] = ey[k]
-        add_product(forcing_ops, M_P2, n2, b, FIRST_FORCED, 1.0)
-        derivatives_inline(t + half, b, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                           offsets, cos_off, sin_off, release, force, f, aux)
-        remainder(f, b, L, n3)
+        add_forcing(forcing_ops, M_P2, n2, b, 1.0)
+        fx, fy, load, omega = derivatives_inline(t + half, b, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        remainder(f, b, fx, fy, load, p, L, contact, n3)
 
-        product(state_ops, M_E2, a, c)
+        product(state_ops, M_E, y, w)  # e^{hL} y, for c and for y'
         for k in range(n):
-            w[k] = 2.0 * n3[k] - n1[k]
-        add_product(forcing_ops, M_P2, w, c, FIRST_FORCED, 1.0)
-        derivatives_inline(t + h, c, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                           offsets, cos_off, sin_off, release, force, f, aux)
-        remainder(f, c, L, n4)
+            c[k] = w[k]
+        add_forcing(forcing_ops, M_C1, n1, c, 1.0)
+        add_forcing(forcing_ops, M_P2, n3, c, 2.0)
+        fx, fy, load, omega = derivatives_inline(t + h, c, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        remainder(f, c, fx, fy, load, p, L, contact, n4)
 
-        product(state_ops, M_E, y, w)
-        add_product(forcing_ops, M_B1, n1, w, FIRST_FORCED, 1.0)
         for k in range(n):
             n2[k] += n3[k]
-        add_product(forcing_ops, M_B2, n2, w, FIRST_FORCED, 1.0)
-        add_product(forcing_ops, M_B4, n4, w, FIRST_FORCED, 1.0)
+        add_forcing(forcing_ops, M_B1, n1, w, 1.0)
+        add_forcing(forcing_ops, M_B2, n2, w, 1.0)
+        add_forcing(forcing_ops, M_B4, n4, w, 1.0)
         for k in range(n):
             y[k] = w[k]
         status = state_status(y, limit)

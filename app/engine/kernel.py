@@ -71,6 +71,19 @@ N_RECORD = 14
 
 STATUS_OK, STATUS_NOT_FINITE, STATUS_RUNAWAY = 0, 1, 2
 
+# The scratch array ``aux`` of the right-hand side: the rig's outputs (rig_derivatives), then the
+# cage angle last evaluated with its cos and sin (cage_trig).
+AUX_CAGE = 5
+N_AUX = 8
+ROTATION_LIMIT = 1e-2  # rad
+
+
+def new_aux() -> np.ndarray:
+    """A scratch array ``aux`` for the right-hand side, with no cage angle evaluated yet."""
+    aux = np.zeros(N_AUX)
+    aux[AUX_CAGE] = np.nan
+    return aux
+
 TWO_PI = 2.0 * math.pi
 
 
@@ -126,15 +139,41 @@ def ball_releases(theta_s, p, race, balldef, offsets, release):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def cage_trig(cage, aux):
+    """cos and sin of the cage angle ``cage`` (rad), rotated from the last angle evaluated.
+
+    ``aux[AUX_CAGE:AUX_CAGE + 3]`` hold that angle and its cos and sin (NaN before the first).
+    Within ROTATION_LIMIT of it, the difference d is a rotation by the series of cos d and sin d
+    to d^6 and d^7, whose remainder (d^8 / 8! < 3e-21) is below rounding: four of these cost
+    what one cos-sin pair costs, and the four stages of a step lie within 1e-3 rad of each other.
+    """
+    d = cage - aux[AUX_CAGE]
+    if abs(d) <= ROTATION_LIMIT:  # False for NaN
+        d2 = d * d
+        cd = 1.0 - 0.5 * d2 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        c0, s0 = aux[AUX_CAGE + 1], aux[AUX_CAGE + 2]
+        return c0 * cd - s0 * sd, s0 * cd + c0 * sd
+    c, s = math.cos(cage), math.sin(cage)
+    aux[AUX_CAGE], aux[AUX_CAGE + 1], aux[AUX_CAGE + 2] = cage, c, s
+    return c, s
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def contact_forces(u, v, theta_s, p, race, balldef, offsets, cos_off, sin_off, release, force):
     """Hertz contact (eq. 2-3, 8-10) at relative displacement (u, v); returns (f_x, f_y) in N.
 
     Fills ``release`` (m) and ``force`` (N) per ball.
     """
-    ball_releases(theta_s, p, race, balldef, offsets, release)
     cage = p[P_CAGE_RATIO] * theta_s
-    cc = math.cos(cage)
-    sc = math.sin(cage)
+    return contact_forces_at(u, v, theta_s, math.cos(cage), math.sin(cage), p, race, balldef, offsets, cos_off,
+                             sin_off, release, force)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def contact_forces_at(u, v, theta_s, cc, sc, p, race, balldef, offsets, cos_off, sin_off, release, force):
+    """:func:`contact_forces` given cc, sc: the cos and sin of the cage angle."""
+    ball_releases(theta_s, p, race, balldef, offsets, release)
     kb = p[P_KB]
     clearance = p[P_CLEARANCE]
     fx = 0.0
@@ -241,10 +280,12 @@ def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                 offsets, cos_off, sin_off, release, force, dydt, aux):
     """Right-hand side of eq. 1, and of the drive and loading in bench mode.
 
-    Returns (f_x, f_y, F_y, omega_s): contact force, radial load and shaft speed at t.
+    Returns (f_x, f_y, F_y, omega_s): contact force, radial load and shaft speed at t.  ``aux``
+    (:func:`new_aux`) receives the rig's outputs and keeps the cage angle of :func:`cage_trig`.
     """
-    fx, fy = contact_forces(y[0] - y[2], y[1] - y[3], y[10], p, race, balldef,
-                            offsets, cos_off, sin_off, release, force)
+    cc, sc = cage_trig(p[P_CAGE_RATIO] * y[10], aux)
+    fx, fy = contact_forces_at(y[0] - y[2], y[1] - y[3], y[10], cc, sc, p, race, balldef,
+                               offsets, cos_off, sin_off, release, force)
     if p[P_BENCH] > 0.0:
         load, omega = rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v,
                                       math.sqrt(fx * fx + fy * fy), dydt, aux)
@@ -353,36 +394,47 @@ def state_status(y, limit):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def record_sample(record, i, y, dydt, fx, fy, load, omega, aux, release, force, rig_rows):
-    """Column i of ``record``: the channels at state ``y`` with right-hand side ``dydt`` (see
-    :func:`app.engine.rk4.integrate_chunk` for the rows).  The accelerations come from ``dydt``: no extra
-    evaluation, no finite differences."""
-    record[0, i] = omega
-    record[1, i] = load
-    record[2, i] = dydt[5] - dydt[7]
-    record[3, i] = dydt[6] - dydt[8]
-    record[4, i] = dydt[7]
-    record[5, i] = dydt[8]
-    record[6, i] = dydt[9]
+def put(record, i, columns, row, value):
+    """record[i, columns[row]] = value, if channel ``row`` is recorded (its column is not -1)."""
+    k = columns[row]
+    if k >= 0:
+        record[i, k] = value
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def record_sample(record, i, columns, y, dydt, fx, fy, load, omega, aux, release, force, rig_rows):
+    """Row i of ``record``: the recorded channels at state ``y`` with right-hand side ``dydt``.
+
+    Channel r (N_RECORD bearing channels, then ``rig_rows`` drive and loading channels, then the
+    per-ball ones) goes to column ``columns[r]``, or nowhere if that is -1: the record holds what
+    was asked for and nothing else.  The accelerations come from ``dydt``: no extra evaluation,
+    no finite differences."""
+    put(record, i, columns, 0, omega)
+    put(record, i, columns, 1, load)
+    put(record, i, columns, 2, dydt[5] - dydt[7])
+    put(record, i, columns, 3, dydt[6] - dydt[8])
+    put(record, i, columns, 4, dydt[7])
+    put(record, i, columns, 5, dydt[8])
+    put(record, i, columns, 6, dydt[9])
     for c in range(5):
-        record[7 + c, i] = y[c]
-    record[12, i] = fx
-    record[13, i] = fy
+        put(record, i, columns, 7 + c, y[c])
+    put(record, i, columns, 12, fx)
+    put(record, i, columns, 13, fy)
     if rig_rows > 0:
-        record[N_RECORD, i] = y[S_CURRENT]
-        record[N_RECORD + 1, i] = aux[0]
-        record[N_RECORD + 2, i] = y[S_MOTOR_SPEED]
-        record[N_RECORD + 3, i] = aux[2]
-        record[N_RECORD + 4, i] = aux[3]
-        record[N_RECORD + 5, i] = aux[1]
-        record[N_RECORD + 6, i] = y[S_FLOW]
-        record[N_RECORD + 7, i] = y[S_PRESSURE]
-        record[N_RECORD + 8, i] = y[S_PISTON]
-        record[N_RECORD + 9, i] = y[S_PISTON_SPEED]
-        record[N_RECORD + 10, i] = aux[4]
+        put(record, i, columns, N_RECORD, y[S_CURRENT])
+        put(record, i, columns, N_RECORD + 1, aux[0])
+        put(record, i, columns, N_RECORD + 2, y[S_MOTOR_SPEED])
+        put(record, i, columns, N_RECORD + 3, aux[2])
+        put(record, i, columns, N_RECORD + 4, aux[3])
+        put(record, i, columns, N_RECORD + 5, aux[1])
+        put(record, i, columns, N_RECORD + 6, y[S_FLOW])
+        put(record, i, columns, N_RECORD + 7, y[S_PRESSURE])
+        put(record, i, columns, N_RECORD + 8, y[S_PISTON])
+        put(record, i, columns, N_RECORD + 9, y[S_PISTON_SPEED])
+        put(record, i, columns, N_RECORD + 10, aux[4])
     ball_row = N_RECORD + rig_rows
     nb = release.size
-    if record.shape[0] > ball_row:
+    if columns.size > ball_row:
         for j in range(nb):
-            record[ball_row + j, i] = release[j]
-            record[ball_row + nb + j, i] = force[j]
+            put(record, i, columns, ball_row + j, release[j])
+            put(record, i, columns, ball_row + nb + j, force[j])

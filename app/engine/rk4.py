@@ -18,13 +18,13 @@ from app.engine.model import P_BENCH, P_MAX_DISPLACEMENT
 
 @njit(cache=True, error_model="numpy", nogil=True, _nrt=False)  # heartbeat threads run meanwhile
 def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows,
-                    rk4_step, averaged, work, ball_work, jumps, aux):
+                    base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record, columns,
+                    rig_rows, rk4_step, averaged, work, ball_work, jumps, aux):
     """Advance ``y`` in place by ``n_steps`` RK4 steps of ``h`` s from t = step0 h.
 
-    Column i of ``record`` receives the channels at t = (step0 + i) h, before step i: the
-    N_RECORD bearing rows, then ``rig_rows`` (0 or N_RECORD_BENCH) drive and loading rows, then
-    the per-ball rows if the record has room for them.  Rows nobody asked for are not written.
+    Row i of ``record`` receives the recorded channels at t = (step0 + i) h, before step i, in
+    the columns ``columns`` gives them (``kernel.record_sample``; ``rig_rows`` is 0 or
+    N_RECORD_BENCH: whether the drive and loading channels are computed at all).
     ``rk4_step``, ``averaged`` and ``jumps`` are those of :func:`app.engine.exponential.edge_step`.
 
     Returns
@@ -43,14 +43,14 @@ def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v
         update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1, aux)
-        record_sample(record, i, y, k1, fx, fy, load, omega, aux, release, force, rig_rows)
+        record_sample(record, i, columns, y, k1, fx, fy, load, omega, aux, release, force, rig_rows)
         if pending:
             for r in range(averaged.size):
-                record[r, i] += jumps[r, 0]
-                jumps[r, 0] = 0.0
+                record[i, r] += jumps[0, r]
+                jumps[0, r] = 0.0
             pending = False
         if first_edge(y[10], k1[10] * h, p, race, balldef, offsets, base) <= 1.0:
-            edge_step(t, h, i, min(rk4_step, h), y, k1, work, jumps, averaged, record, rig_rows, p, q,
+            edge_step(t, h, i, min(rk4_step, h), y, k1, work, jumps, averaged, record, columns, rig_rows, p, q,
                       speed_t, speed_v, load_t, load_v, race, balldef, base, eps_table, in_zone, passes, eps,
                       offsets, cos_off, sin_off, release, force, aux)
             pending = True

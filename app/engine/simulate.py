@@ -18,8 +18,8 @@ from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.exponential import integrate_chunk_exponential
 from app.engine.kernel import (
-    N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, profile_value,
-    update_slip,
+    N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, new_aux,
+    profile_value, update_slip,
 )
 from app.engine.measurement import add_noise
 from app.engine.model import (
@@ -33,7 +33,7 @@ from app.scenario.models import Scenario, load_scenario
 from app.signals import write_npz
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
-ENGINE_VERSION = "0.5.0"
+ENGINE_VERSION = "0.6.0"
 
 CHUNK_STEPS = 16384
 
@@ -89,7 +89,7 @@ class SimulationResult:
 
 
 def _record_rows(outputs: list[str], n_balls: int, rig_rows: int) -> tuple[list[str], np.ndarray]:
-    """Requested channel names (``time`` excluded) and their rows in the kernel's record."""
+    """Requested channel names (``time`` excluded) and their columns in the kernel's record."""
     base = {c.name: i for i, c in enumerate(BEARING_CHANNELS + BENCH_CHANNELS)}
     ball_row = N_RECORD + rig_rows
     names, rows = [], []
@@ -237,20 +237,27 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     if bench:
         y = np.concatenate([y, _rig_start(scenario, model, y, omega0, load0, offsets, cos_off, sin_off)])
 
+    # The record holds what was asked for, a column per channel and a row per step (a step's
+    # writes side by side): the sampled channels in the order of ``plain``, then the rows the
+    # differenced channels are formed from.
     ball_row = N_RECORD + rig_rows
     wants_balls = rows.size > 0 and rows.max() >= ball_row
-    record = np.empty((ball_row + (2 * n_b if wants_balls else 0), CHUNK_STEPS))
+    sampled = [int(r) for r in rows[plain]]
+    recorded = list(dict.fromkeys(sampled + ([int(r) for r in DIFFERENCE_ROWS] if curved else [])))
+    columns = np.full(ball_row + (2 * n_b if wants_balls else 0), -1, dtype=np.int64)
+    columns[recorded] = np.arange(len(recorded))
+    record = np.empty((CHUNK_STEPS, len(recorded)))
     arguments = (p, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
                  model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
-                 in_zone, passes, eps, offsets, cos_off, sin_off, record, rig_rows)
+                 in_zone, passes, eps, offsets, cos_off, sin_off, record, columns, rig_rows)
     # Scratch arrays, owned here: the kernels allocate nothing (they run without reference counting).
-    work, ball_work, aux = np.empty((10, y.size)), np.empty((2, n_b)), np.zeros(5)
-    averaged = np.zeros(record.shape[0])  # rows whose jumps are averaged over the sample's cell
-    averaged[rows[filtered]] = 1.0
-    edges = (rk4_stable_step(model), averaged, work, ball_work, np.zeros((record.shape[0], 3)), aux)
+    work, ball_work, aux = np.empty((10, y.size)), np.empty((2, n_b)), new_aux()
+    averaged = np.zeros(len(recorded))  # columns whose jumps are averaged over the sample's cell
+    averaged[columns[rows[plain][filtered[plain]]]] = 1.0
+    edges = (rk4_stable_step(model), averaged, work, ball_work, np.zeros((3, record.shape[1])), aux)
     if exponential:
-        ops = exponential_operators(L, plan.h)
-        arguments += (ops.linear, ops.state, ops.forcing, *edges)
+        ops = exponential_operators(L, plan.h, model)
+        arguments += (ops.linear, ops.contact, ops.state, ops.forcing, *edges)
         kernel = integrate_chunk_exponential
     else:
         arguments += edges
@@ -264,9 +271,9 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
             why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else
                    f"a displacement exceeded {MAX_DISPLACEMENT * 1e3:g} mm (runaway)")
             raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
-        decimator.push(record[rows[plain], :n], step)
+        decimator.push(record[:n, :len(sampled)].T, step)
         if curved:
-            differenced.push(record[DIFFERENCE_ROWS, :n], step)
+            differenced.push(record[:n, columns[DIFFERENCE_ROWS]].T, step)
         step += n
         if progress is not None and progress((step - first_step) / (total_steps - first_step)) is False:
             raise SimulationCancelled(f"cancelled at t = {step * plan.h:.6f} s")

@@ -9,6 +9,8 @@ succeeded at birth, with ``cached_from`` naming the job that ran the simulation.
 
 from __future__ import annotations
 
+from collections import defaultdict
+
 from sqlalchemy import insert, literal, null, select
 from sqlalchemy.orm import Session
 
@@ -16,14 +18,39 @@ from app.store.models import Artefact, Job, Result
 from app.store.status import JobStatus
 
 
+HASHES_PER_QUERY = 500  # scenario hashes in one IN (...) of :func:`candidates`
+
+
+def _stored(job_team, engine_version: str):
+    """The conditions on a job and its result for it to be reused by a job of ``job_team``."""
+    # Within the team only: a hit would tell one team what another simulated.
+    return (Job.status == JobStatus.SUCCEEDED, Job.team.is_(None) if job_team is None else Job.team == job_team,
+            Result.engine_version == engine_version, Result.pruned_at.is_(None))
+
+
+def candidates(session: Session, jobs: list[Job], engine_version: str) -> list[Job]:
+    """The jobs among ``jobs`` (added) whose scenario has a stored result in their team: the
+    ones :func:`reuse` may answer, found with one query per team and 500 scenarios instead of
+    one per job (a sweep of 9000 members)."""
+    by_team = defaultdict(set)
+    for job in jobs:
+        by_team[job.team].add(job.scenario_hash)
+    found = set()
+    for team, hashes in by_team.items():
+        hashes = sorted(hashes)
+        for start in range(0, len(hashes), HASHES_PER_QUERY):
+            query = (select(Job.scenario_hash).join(Result, Result.job_id == Job.id)
+                     .where(Job.scenario_hash.in_(hashes[start:start + HASHES_PER_QUERY]), *_stored(team, engine_version))
+                     .distinct())
+            found.update((team, digest) for (digest,) in session.execute(query))
+    return [job for job in jobs if (job.team, job.scenario_hash) in found]
+
+
 def reuse(session: Session, job: Job, engine_version: str, now) -> str | None:
     """Copy a stored result to ``job`` (added, not yet committed) if one exists; returns the id
     of the job that ran it (None: nothing reused)."""
     query = (select(Job.id, Job.cached_from).join(Result, Result.job_id == Job.id)
-             .where(Job.scenario_hash == job.scenario_hash, Job.status == JobStatus.SUCCEEDED, Job.id != job.id,
-                    # Within the team only: a hit would tell one team what another simulated.
-                    Job.team.is_(None) if job.team is None else Job.team == job.team,
-                    Result.engine_version == engine_version, Result.pruned_at.is_(None))
+             .where(Job.scenario_hash == job.scenario_hash, Job.id != job.id, *_stored(job.team, engine_version))
              .order_by(Job.finished_at, Job.id).limit(1))
     if job.report:
         query = query.where(Job.report.is_(True))

@@ -46,7 +46,8 @@ def request_hash(scenario: Scenario, priority: int, tags: list[str], report: boo
 
 def new_job(scenario: Scenario, **fields) -> Job:
     """A queued simulation job (not yet added to a session); ``fields`` as for :func:`_queued`."""
-    return _queued(scenario.canonical_json(), scenario.content_hash(), **fields)
+    document = scenario.canonical_json()  # once: the hash is of the same text (Scenario.content_hash)
+    return _queued(document, hashlib.sha256(document.encode()).hexdigest(), **fields)
 
 
 def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),
@@ -77,11 +78,19 @@ def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) ->
 
 def add_job(session: Session, job: Job, reuse: bool = True) -> None:
     """Add a new job; with ``reuse``, an identical earlier result makes it succeeded at once."""
-    session.add(job)
-    session.flush()
-    if reuse:
-        from app.engine import ENGINE_VERSION
+    add_jobs(session, [job], reuse)
 
+
+def add_jobs(session: Session, jobs: list[Job], reuse: bool = True) -> None:
+    """Add new jobs in one flush; with ``reuse``, each that has an identical earlier result is
+    succeeded at once (the cache is asked once for all: ``cache.candidates``)."""
+    session.add_all(jobs)
+    session.flush()
+    if not reuse:
+        return
+    from app.engine import ENGINE_VERSION
+
+    for job in cache.candidates(session, jobs, ENGINE_VERSION):
         source = cache.reuse(session, job, ENGINE_VERSION, job.created_at)
         if source is not None:  # born succeeded
             job.status, job.progress, job.started_at, job.finished_at = (

@@ -228,9 +228,10 @@ def report_figures(report: ReportInput) -> dict[str, Figure]:
 PAGE_ORDER = ("time", "operating", "spectrum", "kurtogram", "ses", "compare")
 
 
-def write_pdf(report: ReportInput, path: str | Path) -> int:
-    """Write the report; returns the number of pages."""
-    figures = report_figures(report)
+def write_pdf(report: ReportInput, path: str | Path, figures: dict[str, Figure] | None = None) -> int:
+    """Write the report; returns the number of pages.  ``figures``: those of
+    :func:`report_figures`, if already built (the PNGs and the PDF then share them)."""
+    figures = figures or report_figures(report)
     pages = [summary_page(report)] + [figures[name] for name in PAGE_ORDER if name in figures]
     with PdfPages(path, metadata=PDF_METADATA) as pdf:
         for page in pages:
@@ -238,12 +239,13 @@ def write_pdf(report: ReportInput, path: str | Path) -> int:
     return len(pages)
 
 
-def write_pngs(report: ReportInput, folder: str | Path) -> list[Path]:
-    """Write every figure as ``folder/NAME.png``; returns the paths."""
+def write_pngs(report: ReportInput, folder: str | Path, figures: dict[str, Figure] | None = None) -> list[Path]:
+    """Write every figure as ``folder/NAME.png``; returns the paths.  ``figures`` as for
+    :func:`write_pdf`."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, fig in report_figures(report).items():
+    for name, fig in (figures or report_figures(report)).items():
         path = folder / f"{name}.png"
         fig.savefig(path, dpi=DPI, metadata=PNG_METADATA)
         paths.append(path)

@@ -36,13 +36,13 @@ def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: s
         session.add(sweep)
         session.flush()
         backlog = queue.unfinished(session, owner_id)
-        for rank, m in enumerate(members, start=backlog):
-            job = queue.new_job(m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
-                                team=team, fair_rank=rank, max_attempts=max_attempts, report=request.report,
-                                sweep_id=sweep.id, now=now)
-            queue.add_job(session, job, reuse=True)
-            session.add(SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
-                                    values=json.dumps(m.values)))
+        jobs = [queue.new_job(m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
+                              team=team, fair_rank=rank, max_attempts=max_attempts, report=request.report,
+                              sweep_id=sweep.id, now=now)
+                for rank, m in enumerate(members, start=backlog)]
+        queue.add_jobs(session, jobs, reuse=True)
+        session.add_all([SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
+                                     values=json.dumps(m.values)) for job, m in zip(jobs, members)])
         queue.add_callback(session, "sweep", sweep.id, request.callback_url)
     return sweep
 
