@@ -6,7 +6,9 @@
    work a worker does for a sweep member (`run_scenario(..., report=False)`: simulate, analyse,
    pack the signals).
 2. The same sweep through a real `bench serve --no-auth --workers 2` on a fresh SQLite file: from
-   `POST /v1/sweeps` until every member has succeeded (warm workers, polled every 0.1 s).
+   `POST /v1/sweeps` until every member has succeeded (warm workers, polled every 0.1 s); then
+   the same with `"analysis": false` (a dataset: signals only) on another fresh file, against a
+   serial baseline without the analysis.
 3. `bench sweep --processes 2` on the same sweep (no server), timed as a command.
 4. Export: `GET /v1/sweeps/{id}/dataset` as HDF5 and NPZ, MB/s of the file received.
 """
@@ -45,10 +47,13 @@ def main():
 
     members = expand(SweepRequest.model_validate(body), 10_000)
     run_scenario(members[0].scenario.model_dump(mode="json"), lambda f: None, report=False)  # JIT warm-up
-    started = time.perf_counter()
-    for m in members:
-        run_scenario(m.scenario.model_dump(mode="json"), lambda f: None, report=False)
-    serial = time.perf_counter() - started
+    serial = {}
+    for analyse in (True, False):
+        started = time.perf_counter()
+        for m in members:
+            run_scenario(m.scenario.model_dump(mode="json"), lambda f: None, report=False, analyse=analyse)
+        serial[analyse] = time.perf_counter() - started
+    dataset = {**body, "analysis": False}
 
     with database("sqlite") as url, service(url, workers=2) as base, httpx.Client(base_url=base, timeout=600) as c:
         started = time.perf_counter()
@@ -61,6 +66,14 @@ def main():
             started = time.perf_counter()
             r = c.get(f"/v1/sweeps/{sweep['id']}/dataset", params={"format": fmt})
             exports[fmt] = (len(r.content), time.perf_counter() - started)
+    # On a fresh database too: after the first sweep's 100 MB of signals, SQLite's writes were
+    # slower, and the comparison would have measured that.
+    with database("sqlite") as url, service(url, workers=2) as base, httpx.Client(base_url=base, timeout=600) as c:
+        started = time.perf_counter()
+        signals_only = c.post("/v1/sweeps", json=dataset).json()
+        while c.get(f"/v1/sweeps/{signals_only['id']}").json()["status"] in ("queued", "running"):
+            time.sleep(0.1)
+        served_signals = time.perf_counter() - started
     with tempfile.TemporaryDirectory() as folder:
         spec = Path(folder) / "sweep.json"
         import json
@@ -74,9 +87,12 @@ def main():
     n = len(members)
     print(f"{n} members of {args.duration:g} s at 20 kHz (outer race, prescribed, no report)\n")
     print("| run | wall s | members/min | speed-up vs serial |\n|---|---|---|---|")
-    for name, wall in (("serial, one process (baseline)", serial), ("service, 2 workers", served),
-                       ("bench sweep --processes 2 (incl. start-up)", local)):
-        print(f"| {name} | {wall:.1f} | {60 * n / wall:.1f} | {serial / wall:.2f}x |")
+    for name, wall, baseline in (("serial, one process (baseline)", serial[True], serial[True]),
+                                 ("service, 2 workers", served, serial[True]),
+                                 ("bench sweep --processes 2 (incl. start-up; simulates only)", local, serial[True]),
+                                 ("serial, without the analysis (baseline)", serial[False], serial[False]),
+                                 ('service, 2 workers, "analysis": false', served_signals, serial[False])):
+        print(f"| {name} | {wall:.1f} | {60 * n / wall:.1f} | {baseline / wall:.2f}x |")
     print("\n| export | MB | s | MB/s |\n|---|---|---|---|")
     for fmt, (size, wall) in exports.items():
         print(f"| dataset {fmt} | {size / 1e6:.1f} | {wall:.2f} | {size / 1e6 / wall:.1f} |")

@@ -166,3 +166,33 @@ def test_any_filtered_set_of_jobs_downloads_as_one_dataset(base):
     with h5py.File(io.BytesIO(got.content)) as f:
         assert [j.decode() for j in f["labels/job_id"][:]] == ids and f["signals/acc_x"].shape == (2, 4000)
         assert list(f["labels/location"][:].astype(str)) == ["ball", "ball"] and list(f["labels/seed"][:]) == [1, 2]
+
+
+def test_a_dataset_sweep_without_analysis_stores_signals_only_and_is_no_cache_hit_for_an_analysis(base):
+    body = {"name": "signals only", "analysis": False,
+            "base": {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed", "speed_hz": 25},
+                     "simulation": {"duration": 0.3, "sample_rate": 20000, "seed": 4242}},
+            "parameters": [{"path": "defects[0].width", "values": [0.0008, 0.0012]}]}
+    with httpx.Client(base_url=base, timeout=60) as c:
+        refused = c.post("/v1/sweeps", json={**body, "report": True})
+        assert refused.status_code == 422 and "needs analysis" in refused.text
+        view = c.post("/v1/sweeps", json=body).json()
+        assert wait_sweep(c, view["id"])["status"] == "succeeded"
+        members = c.get(f"/v1/sweeps/{view['id']}/jobs").json()
+        assert all(m["job"]["analysis"] is False for m in members)
+        summaries = [c.get(f"/v1/jobs/{m['job']['id']}/result").json() for m in members]
+        assert all("analysis" not in s and "provenance" in s for s in summaries)
+        dataset = c.get(f"/v1/sweeps/{view['id']}/dataset", params={"format": "npz", "channels": "acc_sensor"})
+        with np.load(io.BytesIO(dataset.content)) as f:
+            assert f["signals__acc_sensor"].shape == (2, 6000)
+        # The same scenario as a job that wants its analysis: simulated again, not answered from
+        # the member's result; a dataset sweep of the same members reuses them.
+        scenario = {**body["base"], "defects": [{"location": "outer", "width": 0.0008}]}
+        job = c.post("/v1/jobs", json={"scenario": scenario, "report": False}).json()
+        assert job["cached_from"] is None and job["analysis"] is True
+        again = c.post("/v1/sweeps", json=body).json()
+        assert wait_sweep(c, again["id"])["status"] == "succeeded"
+        reused = c.get(f"/v1/sweeps/{again['id']}/jobs").json()
+        assert [m["job"]["cached_from"] for m in reused] == [m["job"]["id"] for m in members]
+        assert wait_for(c, job["id"])["status"] == "succeeded"
+        assert c.get(f"/v1/jobs/{job['id']}/result").json()["analysis"]["diagnosis"]["label"]

@@ -1,7 +1,7 @@
 """The result cache: a job whose scenario was simulated before reuses that result.
 
 Same canonical scenario (seed included: ``scenario_hash``), same team, same engine version, signals
-not and a report if this job wants one: the result row is copied and names the same stored
+not pruned, and an analysis and a report if this job wants them: the result row is copied and names the same stored
 signals (content-addressed, ``app.store.blobs``: never a second copy), the artefacts are copied inside
 the database (``INSERT ... SELECT``, no blob passes through Python); the queue then makes the job
 succeeded at birth, with ``cached_from`` naming the job that ran the simulation.
@@ -54,6 +54,8 @@ def reuse(session: Session, job: Job, engine_version: str, now) -> str | None:
              .order_by(Job.finished_at, Job.id).limit(1))
     if job.report:
         query = query.where(Job.report.is_(True))
+    if job.analysis:
+        query = query.where(Job.analysis.is_(True))
     source = session.execute(query).first()
     if source is None:
         return None

@@ -52,7 +52,7 @@ def new_job(scenario: Scenario, **fields) -> Job:
 
 def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),
             owner_id: str | None = None, team: str | None = None, fair_rank: int = 0,
-            max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True,
+            max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True, analysis: bool = True,
             idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
             now: datetime | None = None, kind: str = "simulation", content: bytes | None = None) -> Job:
     """A queued job: ``document`` is the scenario (or an analysis's parameters), ``digest_of_input``
@@ -63,7 +63,7 @@ def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: lis
                fair_rank=fair_rank,
                idempotency_key=idempotency_key, request_hash=digest, attempts=0, max_attempts=max_attempts,
                progress=0.0, cancel_requested=False, created_at=now or utcnow(), report=report,
-               sweep_id=sweep_id, input=content)
+               analysis=analysis, sweep_id=sweep_id, input=content)
 
 
 def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) -> int:

@@ -66,6 +66,8 @@ class Job(Base):
     # loaded only where a query asks for them (undefer, or the column selected).
     input: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)
     report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures
+    # analyse the result (diagnosis, metrics); a dataset sweep may skip it, and then renders nothing
+    analysis: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
     cached_from: Mapped[str | None] = mapped_column(String(32), nullable=True)  # job whose result was reused
     sweep_id: Mapped[str | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True, index=True)
     # The owner's team (None: the local user of a server without keys), which alone may see it.

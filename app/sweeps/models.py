@@ -73,6 +73,9 @@ class SweepRequest(_Model):
     design: Design = Field(default_factory=Design)
     repetitions: StrictInt = Field(1, ge=1, le=1000, description="runs of each member, each with its own seed")
     report: StrictBool = Field(False, description="render the PDF report and figures of every member")
+    analysis: StrictBool = Field(True, description="analyse every member (diagnosis, metrics, the sweep report's "
+                                                   "accuracy table); false for a dataset: the members' signals "
+                                                   "only, in about half the time")
     callback_url: CallbackUrl | None = None
     priority: StrictInt = Field(0, ge=-100, le=100)
     tags: list[Annotated[str, StringConstraints(min_length=1, max_length=100)]] = Field(default_factory=list,
@@ -86,6 +89,8 @@ class SweepRequest(_Model):
         paths = [p.path for p in self.parameters]
         if len(set(paths)) != len(paths):
             raise ValueError("each path may appear once")
+        if self.report and not self.analysis:
+            raise ValueError("report: a member's report shows its analysis; it needs analysis true")
         return self
 
 

@@ -38,7 +38,7 @@ def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: s
         backlog = queue.unfinished(session, owner_id)
         jobs = [queue.new_job(m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
                               team=team, fair_rank=rank, max_attempts=max_attempts, report=request.report,
-                              sweep_id=sweep.id, now=now)
+                              analysis=request.analysis, sweep_id=sweep.id, now=now)
                 for rank, m in enumerate(members, start=backlog)]
         queue.add_jobs(session, jobs, reuse=True)
         session.add_all([SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
@@ -131,6 +131,8 @@ def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]
     rows.append(("base", f"{base.operation.mode} mode, bearing {base.bearing.designation or 'paper'}, "
                          f"{sim.duration:g} s at {sim.sample_rate:g} Hz"))
     rows.append(("members", ", ".join(f"{n} {s}" for s, n in sorted(status.counts.items()))))
+    if not request.analysis:
+        rows.append(("analysis", "none (a dataset: the members' signals only)"))
     log_paths = {p.path for p in request.parameters if p.range is not None and p.range.scale == "log"}
     return rows, log_paths
 

@@ -21,13 +21,15 @@ def run(job, context: JobContext) -> JobOutput:
         context.progress = SIMULATION_SHARE * fraction
         return False if context.should_stop() else None
 
-    return run_scenario(json.loads(job.scenario), progress, report=job.report, checkpoint=context.checkpoint)
+    return run_scenario(json.loads(job.scenario), progress, report=job.report, analyse=job.analysis,
+                        checkpoint=context.checkpoint)
 
 
 def run_scenario(scenario: dict, progress: Callable[[float], bool | None], report: bool = True,
-                 checkpoint: Callable[[], None] = lambda: None) -> JobOutput:
-    """Simulate (``progress`` may stop it), analyse the best vibration channel, and render the
-    report and figures if ``report`` (they are most of a job's time: sweeps for datasets skip them).
+                 checkpoint: Callable[[], None] = lambda: None, analyse: bool = True) -> JobOutput:
+    """Simulate (``progress`` may stop it), analyse the best vibration channel if ``analyse``,
+    and render the report and figures if ``report`` too (they are most of a job's time: sweeps for
+    datasets skip them, and may skip the analysis, which then costs more than the simulation).
 
     Raises JobStopped when ``progress`` stopped the simulation or ``checkpoint`` raised it, and the
     engine's other errors for the worker to record.
@@ -48,7 +50,7 @@ def run_scenario(scenario: dict, progress: Callable[[float], bool | None], repor
                    result.scenario["operation"]["speed_hz"], b["contact_angle_deg"]).as_dict()}
     artefacts = []
     channel = next((c for c in ANALYSIS_CHANNELS if c in result.channels), None)
-    if channel is not None:
+    if channel is not None and analyse:
         try:
             analysis = analyze_result(result, channel, checkpoint=checkpoint)
         except AnalysisError as exc:
