@@ -296,3 +296,34 @@ def test_jobs_added_together_reuse_stored_results_of_their_own_team_only(databas
         assert [(stored[j.id].status, stored[j.id].cached_from) for j in jobs] == [
             ("succeeded", first.id), ("queued", None), ("queued", None), ("succeeded", first.id)]
         assert stored[jobs[0].id].scenario_hash == SCENARIO.content_hash()
+
+
+def test_every_migration_up_and_down_keeps_the_stored_results(database_url):
+    from sqlalchemy import text
+
+    revisions = [f"{n:04d}" for n in range(3, 9)]
+    upgrade(database_url, "0002")
+    engine = make_engine(database_url)
+    with engine.begin() as connection:
+        connection.execute(text("INSERT INTO jobs (id, status, priority, scenario, scenario_hash, tags, attempts, "
+                                "max_attempts, progress, cancel_requested, created_at) VALUES ('j', 'succeeded', 0, "
+                                "'{}', 'h', '[]', 1, 3, 1.0, false, CURRENT_TIMESTAMP)"))
+        connection.execute(text("INSERT INTO results (job_id, summary, signals, sample_rate, engine_version, "
+                                "created_at) VALUES ('j', '{}', :s, 1.0, '0', CURRENT_TIMESTAMP)"), {"s": b"x"})
+    engine.dispose()
+
+    def results() -> int:
+        engine = make_engine(database_url)
+        with engine.connect() as connection:
+            count = connection.execute(text("SELECT count(*) FROM results")).scalar()
+        engine.dispose()
+        return count
+
+    # On SQLite a batch migration recreates ``jobs``; with foreign keys on while it did, the
+    # cascade deleted every result (0003 did, before migrations ran with them off).
+    for revision in revisions:
+        upgrade(database_url, revision)
+        assert results() == 1, f"up to {revision}"
+    for revision in reversed(["0002"] + revisions[:-1]):
+        downgrade(database_url, revision)
+        assert results() == 1, f"down to {revision}"

@@ -3,9 +3,8 @@
 Revision ID: 0008
 Revises: 0007
 
-Plain ALTER TABLE, not a batch: on SQLite a batch recreates ``jobs`` (for an expression default,
-or to drop a column), and dropping the old table deletes every result through the foreign keys'
-ON DELETE CASCADE.  A constant default and SQLite's own DROP COLUMN (3.35 and later) keep it.
+A plain ALTER TABLE both ways (a constant default; SQLite's own DROP COLUMN, 3.35 and later):
+nothing to recreate, where a batch would copy the whole table.
 """
 
 import sqlalchemy as sa
