@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -29,6 +30,8 @@ def write_npz(target: str | Path | BinaryIO, channels: dict[str, np.ndarray], sc
 
     ``single_precision`` stores the channels as float32 (``time`` stays float64); ``level`` is
     the deflate level (1 takes half the time of 6 for 1.4 % more bytes: a job's blob uses it).
+    An entry that deflate would shrink by less than a tenth is stored as it is
+    (:func:`_compresses`).
     ``scenario`` and ``metadata`` are dicts, or JSON text already formed.
     """
     arrays = {name: (values.astype(np.float32) if single_precision and name != "time" else values)
@@ -40,8 +43,31 @@ def write_npz(target: str | Path | BinaryIO, channels: dict[str, np.ndarray], sc
         arrays[name] = np.array(document if isinstance(document, str) else json.dumps(document))
     with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=level) as archive:
         for name, values in arrays.items():
-            with archive.open(f"{name}.npy", "w", force_zip64=True) as entry:
-                np.lib.format.write_array(entry, np.asanyarray(values), allow_pickle=False)
+            values = np.asanyarray(values)
+            entry_info = zipfile.ZipInfo(f"{name}.npy")
+            entry_info.compress_type = zipfile.ZIP_DEFLATED if _compresses(values, level) else zipfile.ZIP_STORED
+            # An entry opened by its ZipInfo takes the level from it, not from the archive (the
+            # attribute is public from Python 3.13, private before).
+            setattr(entry_info, "compress_level" if hasattr(entry_info, "compress_level") else "_compresslevel",
+                    level)
+            with archive.open(entry_info, "w", force_zip64=True) as entry:
+                np.lib.format.write_array(entry, values, allow_pickle=False)
+
+
+SAMPLE_BYTES = 65536  # what _compresses tries
+MIN_SAVING = 0.1  # of an entry's bytes: below this, deflate costs more time than it saves space
+
+
+def _compresses(values: np.ndarray, level: int) -> bool:
+    """Whether deflate saves at least MIN_SAVING of ``values``, judged on its first SAMPLE_BYTES.
+
+    A vibration channel in float32 deflates by 6-7 % (its mantissas are noise) and took three
+    quarters of a job's packing time; a constant or smooth channel deflates to a few per cent.
+    """
+    if values.dtype.kind not in "fiu" or not values.flags.c_contiguous:
+        return True
+    sample = values.reshape(-1).view(np.uint8)[:SAMPLE_BYTES].tobytes()
+    return len(sample) < 1024 or len(zlib.compress(sample, level)) <= (1 - MIN_SAVING) * len(sample)
 
 
 def pack(channels: dict[str, np.ndarray], scenario: dict, metadata: dict) -> bytes:
