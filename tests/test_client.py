@@ -51,7 +51,7 @@ def test_errors_carry_the_problem_document_and_a_cancelled_job_raises_on_wait(se
         with pytest.raises(BenchError) as missing:
             bench.job("0" * 32)
         assert missing.value.status == 404
-        long = {**SCENARIO, "simulation": {"duration": 40.0, "sample_rate": 5000}}
+        long = {**SCENARIO, "simulation": {"duration": 40.0, "sample_rate": 5000, "internal_step": 2e-6}}
         job = bench.submit(long, cache=False)
         job.cancel()
         with pytest.raises(JobFailed, match="cancelled"):
@@ -64,7 +64,7 @@ def test_errors_carry_the_problem_document_and_a_cancelled_job_raises_on_wait(se
 def test_the_queue_cap_is_an_error_once_the_retries_are_spent(server):
     base, key = server
     with BenchClient(base, key, retries=0) as bench:
-        long = {**SCENARIO, "simulation": {"duration": 40.0, "sample_rate": 5000}}
+        long = {**SCENARIO, "simulation": {"duration": 40.0, "sample_rate": 5000, "internal_step": 2e-6}}
         jobs = []
         with pytest.raises(BenchError) as full:
             for seed in range(5):

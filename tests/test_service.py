@@ -113,7 +113,9 @@ def test_idempotency_key(server):
 
 
 def test_cancelling_a_running_job_stops_it_and_another_team_cannot_even_see_it(server):
-    long = {"operation": {"mode": "prescribed"}, "simulation": {"duration": 40, "sample_rate": 10000}}
+    # A tenth of the default step: some 10 s of simulation, however fast the engine gets.
+    long = {"operation": {"mode": "prescribed"},
+            "simulation": {"duration": 40, "sample_rate": 10000, "internal_step": 2e-6}}
     with client(server) as alice, client(server, "bob") as bob:
         job = alice.post("/v1/jobs", json={"scenario": long}).json()
         wait_for(alice, job["id"], statuses=("running",), timeout=60)
@@ -345,9 +347,9 @@ def test_a_job_over_its_wall_time_limit_is_failed_and_old_signals_are_pruned(tmp
         with httpx.Client(base_url=base, timeout=30) as c:
             done = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
             assert wait_for(c, done["id"])["status"] == "succeeded"
-            # About 4 s of simulation and as much again of analysis and report: over the 5 s limit.
+            # A tenth of the default step: some 15 s of simulation alone, over the 5 s limit.
             endless = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
-                       "simulation": {"duration": 60, "sample_rate": 16000}}
+                       "simulation": {"duration": 60, "sample_rate": 16000, "internal_step": 2.5e-6}}
             slow = wait_for(c, c.post("/v1/jobs", json={"scenario": endless}).json()["id"], timeout=60)
             assert slow["status"] == "failed" and "wall-time limit of 5 s" in slow["error"] and slow["attempts"] == 1
             follow = c.post("/v1/jobs", json={"scenario": CASE_A}).json()

@@ -112,7 +112,11 @@ def test_a_sweep_with_one_invalid_combination_queues_nothing(base):
 
 def test_a_sweep_is_cancelled_as_a_whole(base):
     long = json.loads(json.dumps(SWEEP))
-    long["base"]["simulation"] = {"duration": 30, "sample_rate": 10000}
+    # Some 15 s of work per member (a tenth of the default step, one channel): none can finish
+    # before the cancel reaches its worker, as a 30 s member at the default step did once the
+    # engine simulated it in under a second.
+    long["base"]["simulation"] = {"duration": 60, "sample_rate": 10000, "internal_step": 2e-6}
+    long["base"]["outputs"] = ["acc_x"]
     long["name"] = "long"
     with httpx.Client(base_url=base, timeout=60) as c:
         view = c.post("/v1/sweeps", json=long).json()
