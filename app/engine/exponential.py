@@ -211,8 +211,8 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, r
 @njit(cache=True, error_model="numpy", nogil=True, _nrt=False, fastmath={"contract", "nsz", "arcp"})
 def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                 base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record,
-                                columns, rig_rows, L, contact, state_ops, forcing_ops, rk4_step, averaged, work, ball_work,
-                                jumps, aux):
+                                columns, rig_rows, L, contact, state_ops, forcing_ops, rk4_step, averaged, work,
+                                ball_work, jumps, aux):
     """As :func:`app.engine.rk4.integrate_chunk`, by ETDRK4 steps with the packed operators ``L``
     (as a [1, PACKED] array), ``state_ops`` and ``forcing_ops`` and the ``contact`` of
     ``splitting.ExponentialOperators``."""

@@ -78,13 +78,14 @@ N_AUX = 8
 ROTATION_LIMIT = 1e-2  # rad
 
 
+TWO_PI = 2.0 * math.pi
+
+
 def new_aux() -> np.ndarray:
     """A scratch array ``aux`` for the right-hand side, with no cage angle evaluated yet."""
     aux = np.zeros(N_AUX)
     aux[AUX_CAGE] = np.nan
     return aux
-
-TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -88,7 +88,9 @@ def linear_part(model: BearingModel, y_equilibrium: np.ndarray) -> np.ndarray:
     inside = np.zeros((n, n), dtype=bool)
     for block in blocks(n):
         inside[np.ix_(block, block)] = True
-    columns = np.flatnonzero(inside.any(axis=0))  # the shaft angle's is not among them
+    # By small steps only what is not linear: the contact (through u = x_s - x_p and v = y_s - y_p,
+    # read off the shaft's columns) and the torsional shaft; the bearing's rows are rebuilt below.
+    columns = [0, 1] + ([] if n == N_STATE else list(TORSION))
     L = np.zeros((n, n))
     for k in range(CAGE_SAMPLES):
         y = y_equilibrium.copy()
