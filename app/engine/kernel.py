@@ -111,8 +111,11 @@ def profile_value(t, times, values):
 def ball_releases(theta_s, p, race, balldef, offsets, release):
     """Deformation released by all defects at each ball (eq. 11-27), summed per ball, into ``release``."""
     cage = p[P_CAGE_RATIO] * theta_s
+    # Not ``= 0.0``: that loop becomes a memset, whose wide stores the contact loop's loads of
+    # ``release`` cannot forward from; the stall doubled the cost of a contact evaluation.  The
+    # square keeps the zero positive.
     for j in range(offsets.size):
-        release[j] = 0.0
+        release[j] = 0.0 * (offsets[j] * offsets[j])
     for r in range(race.shape[0]):
         start = race[r, R_START]
         if race[r, R_INNER] > 0.0:
@@ -174,7 +177,9 @@ def contact_forces(u, v, theta_s, p, race, balldef, offsets, cos_off, sin_off, r
 @njit(cache=True, error_model="numpy", inline="always")
 def contact_forces_at(u, v, theta_s, cc, sc, p, race, balldef, offsets, cos_off, sin_off, release, force):
     """:func:`contact_forces` given cc, sc: the cos and sin of the cage angle."""
-    ball_releases(theta_s, p, race, balldef, offsets, release)
+    defects = race.shape[0] + balldef.shape[0] > 0
+    if defects:
+        ball_releases(theta_s, p, race, balldef, offsets, release)
     kb = p[P_KB]
     clearance = p[P_CLEARANCE]
     fx = 0.0
@@ -182,7 +187,11 @@ def contact_forces_at(u, v, theta_s, cc, sc, p, race, balldef, offsets, cos_off,
     for j in range(offsets.size):
         c = cc * cos_off[j] - sc * sin_off[j]
         s = sc * cos_off[j] + cc * sin_off[j]
-        delta = u * c + v * s - clearance - release[j]
+        delta = u * c + v * s - clearance
+        if defects:
+            delta -= release[j]
+        else:
+            release[j] = 0.0
         f = kb * delta * math.sqrt(delta) if delta > 0.0 else 0.0
         force[j] = f
         fx += f * c
