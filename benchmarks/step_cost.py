@@ -40,8 +40,8 @@ def state_products(n, y, S, out):
 def forcing_products(n, F, x, out):
     for _ in range(n):
         for m in (M_P2, M_P2, M_C1, M_P2, M_B1, M_B2, M_B4):
-            add_forcing(F, m, x, out, 1e-3)
-        add_forcing(F, M_P2, x, out, -7e-3)
+            add_forcing(F, m, x, out, out, 1e-3)
+        add_forcing(F, M_P2, x, out, out, -7e-3)
 
 
 @njit(error_model="numpy", _nrt=False)

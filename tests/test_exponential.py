@@ -84,7 +84,7 @@ def test_packed_block_products_equal_the_dense_matrix_functions(mode):
         assert np.allclose(out, dense @ x, rtol=1e-12, atol=1e-12 * np.abs(dense @ x).max())
     for m, dense in ((M_P2, P2), (M_C1, E2 @ P2 - P2)):
         out = np.full(n, 0.5)
-        add_forcing(ops.forcing, m, forced, out, 2.0)
+        add_forcing(ops.forcing, m, forced, out, out, 2.0)
         expected = 0.5 + 2.0 * dense @ forced
         assert np.allclose(out, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
 

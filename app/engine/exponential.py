@@ -28,6 +28,7 @@ kernel neither searches for edges nor, while no ball is on a defect, evaluates t
 
 import math
 
+import numpy as np
 from numba import njit
 
 from app.engine.edges import edge_clearance, first_edge
@@ -45,6 +46,7 @@ M_E, M_E2 = 0, 1
 M_P2, M_B1, M_B2, M_B4, M_C1 = 0, 1, 2, 3, 4
 FIRST_FORCED = 5  # N is zero in the displacement rows 0-4
 EDGE_GAP = 1e-6  # of h: how far before and after its edge a piece ends and the next begins
+ZERO = np.zeros(N_STATE_BENCH)  # the base of a product (add_block)
 
 
 # Where N is not zero in each bearing block: from its first velocity (the blocks list their
@@ -55,10 +57,15 @@ VERTICAL_FORCED = next(i for i, state in enumerate(VERTICAL) if state >= FIRST_F
 
 # The blocks' states, sizes and offsets are compile-time constants (tuples and integers of
 # ``splitting``): the compiler unrolls the products.
+#
+# Every result is written once, as ``base + product``, never copied first and then added to: a
+# copy or a clearing loop becomes a memcpy or memset, and loads that follow its wide stores
+# cannot be forwarded from them and stall (the same stall took half of a contact evaluation).
 @njit(cache=True, error_model="numpy", inline="always")
-def add_block(M, m, x, out, states, at, first, sign):
-    """out[states] += sign B x[states] for the block B of ``states`` stored row by row at ``at``
-    in the packed operator M[m], from its column ``first`` (the others being zero in x).
+def add_block(M, m, x, base, out, states, at, first, scale):
+    """out[states] = base[states] + scale B x[states] for the block B of ``states`` stored row by
+    row at ``at`` in the packed operator M[m], from its column ``first`` (the others being zero
+    in x).  ``out`` may be ``base``.
 
     Row by row, each a sum in a register: column by column, every term was a store and a reload
     of ``out``, which the compiler cannot keep in a register (it may alias x or M).
@@ -68,40 +75,40 @@ def add_block(M, m, x, out, states, at, first, sign):
         total = 0.0
         for b in range(first, size):
             total += M[m, at + a * size + b] * x[states[b]]
-        out[states[a]] += sign * total
+        out[states[a]] = base[states[a]] + scale * total
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def add_rest(M, m, x, out, sign):
-    """out += sign M[m] x over the states after the bearing's: the torsional shaft's block in
-    bench mode, the scalar of the states outside the blocks for the others."""
-    c = sign * M[m, REST_AT]
+def add_rest(M, m, x, base, out, scale):
+    """:func:`add_block` over the states after the bearing's: the torsional shaft's block in bench
+    mode, the scalar of the states outside the blocks for the others."""
+    c = scale * M[m, REST_AT]
     if x.size == N_STATE:
-        out[N_BEARING] += c * x[N_BEARING]
+        out[N_BEARING] = base[N_BEARING] + c * x[N_BEARING]
         return
     for r in range(N_BEARING, TORSION[0]):
-        out[r] += c * x[r]
-    add_block(M, m, x, out, TORSION, TORSION_AT, 0, sign)
+        out[r] = base[r] + c * x[r]
+    add_block(M, m, x, base, out, TORSION, TORSION_AT, 0, scale)
     for r in range(TORSION[-1] + 1, N_STATE_BENCH):
-        out[r] += c * x[r]
+        out[r] = base[r] + c * x[r]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def add_forcing(M, m, x, out, scale):
-    """out += scale M[m] x for a value x of N, which is zero in the bearing's displacement rows."""
-    add_block(M, m, x, out, HORIZONTAL, HORIZONTAL_AT, HORIZONTAL_FORCED, scale)
-    add_block(M, m, x, out, VERTICAL, VERTICAL_AT, VERTICAL_FORCED, scale)
-    add_rest(M, m, x, out, scale)
+def add_forcing(M, m, x, base, out, scale):
+    """out = base + scale M[m] x for a value x of N, which is zero in the bearing's displacement
+    rows; ``out`` may be ``base``."""
+    add_block(M, m, x, base, out, HORIZONTAL, HORIZONTAL_AT, HORIZONTAL_FORCED, scale)
+    add_block(M, m, x, base, out, VERTICAL, VERTICAL_AT, VERTICAL_FORCED, scale)
+    add_rest(M, m, x, base, out, scale)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def product(M, m, x, out):
     """out = M[m] x."""
-    for r in range(x.size):
-        out[r] = 0.0
-    add_block(M, m, x, out, HORIZONTAL, HORIZONTAL_AT, 0, 1.0)
-    add_block(M, m, x, out, VERTICAL, VERTICAL_AT, 0, 1.0)
-    add_rest(M, m, x, out, 1.0)
+    # base = 0 * x (not a cleared array: see above); every state is in a block or the rest.
+    add_block(M, m, x, ZERO, out, HORIZONTAL, HORIZONTAL_AT, 0, 1.0)
+    add_block(M, m, x, ZERO, out, VERTICAL, VERTICAL_AT, 0, 1.0)
+    add_rest(M, m, x, ZERO, out, 1.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -127,7 +134,7 @@ def remainder(dydt, y, fx, fy, load, p, L, contact, out):
     for r in range(N_BEARING, y.size):
         out[r] = dydt[r]
     if y.size == N_STATE_BENCH:  # L is zero outside its blocks
-        add_block(L, 0, y, out, TORSION, TORSION_AT, 0, -1.0)
+        add_block(L, 0, y, dydt, out, TORSION, TORSION_AT, 0, -1.0)
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -267,36 +274,28 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
         remainder(f, y, fx, fy, load, p, L, contact, n1)
 
         product(state_ops, M_E2, y, ey)
-        for k in range(n):
-            a[k] = ey[k]
-        add_forcing(forcing_ops, M_P2, n1, a, 1.0)
+        add_forcing(forcing_ops, M_P2, n1, ey, a, 1.0)
         fx, fy, load, omega = derivatives_inline(t + half, a, p, q, speed_t, speed_v, load_t, load_v, active_race,
                                                  active_ball, offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, a, fx, fy, load, p, L, contact, n2)
 
-        for k in range(n):
-            b[k] = ey[k]
-        add_forcing(forcing_ops, M_P2, n2, b, 1.0)
+        add_forcing(forcing_ops, M_P2, n2, ey, b, 1.0)
         fx, fy, load, omega = derivatives_inline(t + half, b, p, q, speed_t, speed_v, load_t, load_v, active_race,
                                                  active_ball, offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, b, fx, fy, load, p, L, contact, n3)
 
         product(state_ops, M_E, y, w)  # e^{hL} y, for c and for y'
-        for k in range(n):
-            c[k] = w[k]
-        add_forcing(forcing_ops, M_C1, n1, c, 1.0)
-        add_forcing(forcing_ops, M_P2, n3, c, 2.0)
+        add_forcing(forcing_ops, M_C1, n1, w, c, 1.0)
+        add_forcing(forcing_ops, M_P2, n3, c, c, 2.0)
         fx, fy, load, omega = derivatives_inline(t + h, c, p, q, speed_t, speed_v, load_t, load_v, active_race,
                                                  active_ball, offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, c, fx, fy, load, p, L, contact, n4)
 
-        for k in range(n):
+        for k in range(FIRST_FORCED, n):
             n2[k] += n3[k]
-        add_forcing(forcing_ops, M_B1, n1, w, 1.0)
-        add_forcing(forcing_ops, M_B2, n2, w, 1.0)
-        add_forcing(forcing_ops, M_B4, n4, w, 1.0)
-        for k in range(n):
-            y[k] = w[k]
+        add_forcing(forcing_ops, M_B1, n1, w, w, 1.0)
+        add_forcing(forcing_ops, M_B2, n2, w, w, 1.0)
+        add_forcing(forcing_ops, M_B4, n4, w, y, 1.0)
         status = state_status(y, limit)
         if status != STATUS_OK:
             return status, i + 1
