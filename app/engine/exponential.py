@@ -8,7 +8,7 @@ the step is set by N, i.e. by the contact's nonlinearity and the defects: 20 us 
 5 us, within 1 % RMS of a 4x finer step (docs/validation.md).
 
 One step of h from (t, y), each N an evaluation of :func:`derivatives` minus L times the state
-(:func:`remainder`):
+(:func:`remainder`; the last three evaluations only of what that needs, ``forces_and_rig``):
 
     a  = e^{hL/2} y + P2 N(t, y)
     b  = e^{hL/2} y + P2 N(t + h/2, a)
@@ -33,8 +33,8 @@ from numba import njit
 
 from app.engine.edges import edge_clearance, first_edge
 from app.engine.kernel import (
-    N_STATE, N_STATE_BENCH, STATUS_OK, derivatives, derivatives_inline, load_spring_force, profile_value,
-    record_sample, rk4_stages, state_status, update_slip,
+    N_STATE, N_STATE_BENCH, STATUS_OK, derivatives, derivatives_inline, forces_and_rig, load_spring_force,
+    profile_value, record_sample, rk4_stages, state_status, update_slip,
 )
 from app.engine.model import P_BENCH, P_G, P_MAX_DISPLACEMENT, P_SLIP_MODE, SLIP_OFF
 from app.engine.splitting import (
@@ -275,20 +275,20 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
 
         product(state_ops, M_E2, y, ey)
         add_forcing(forcing_ops, M_P2, n1, ey, a, 1.0)
-        fx, fy, load, omega = derivatives_inline(t + half, a, p, q, speed_t, speed_v, load_t, load_v, active_race,
-                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        fx, fy, load, omega = forces_and_rig(t + half, a, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                             active_ball, offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, a, fx, fy, load, p, L, contact, n2)
 
         add_forcing(forcing_ops, M_P2, n2, ey, b, 1.0)
-        fx, fy, load, omega = derivatives_inline(t + half, b, p, q, speed_t, speed_v, load_t, load_v, active_race,
-                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        fx, fy, load, omega = forces_and_rig(t + half, b, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                             active_ball, offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, b, fx, fy, load, p, L, contact, n3)
 
         product(state_ops, M_E, y, w)  # e^{hL} y, for c and for y'
         add_forcing(forcing_ops, M_C1, n1, w, c, 1.0)
         add_forcing(forcing_ops, M_P2, n3, c, c, 2.0)
-        fx, fy, load, omega = derivatives_inline(t + h, c, p, q, speed_t, speed_v, load_t, load_v, active_race,
-                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+        fx, fy, load, omega = forces_and_rig(t + h, c, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                             active_ball, offsets, cos_off, sin_off, release, force, f, aux)
         remainder(f, c, fx, fy, load, p, L, contact, n4)
 
         for k in range(FIRST_FORCED, n):

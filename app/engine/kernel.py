@@ -285,14 +285,13 @@ def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dy
     return force, shaft
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
-                offsets, cos_off, sin_off, release, force, dydt, aux):
-    """Right-hand side of eq. 1, and of the drive and loading in bench mode.
-
-    Returns (f_x, f_y, F_y, omega_s): contact force, radial load and shaft speed at t.  ``aux``
-    (:func:`new_aux`) receives the rig's outputs and keeps the cage angle of :func:`cage_trig`.
-    """
+@njit(cache=True, error_model="numpy", inline="always")
+def forces_and_rig(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef, offsets, cos_off, sin_off, release,
+                   force, dydt, aux):
+    """What the exponential kernel's later stages need of :func:`derivatives`: the contact force,
+    the radial load and the shaft speed (returned as f_x, f_y, F_y, omega_s), and ``dydt`` from
+    the shaft angle's row on.  The bearing's rows are left out: that kernel forms them in closed
+    form (``exponential.remainder``), and their five divisions were a tenth of a stage."""
     cc, sc = cage_trig(p[P_CAGE_RATIO] * y[10], aux)
     fx, fy = contact_forces_at(y[0] - y[2], y[1] - y[3], y[10], cc, sc, p, race, balldef,
                                offsets, cos_off, sin_off, release, force)
@@ -302,6 +301,20 @@ def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
     else:
         load = profile_value(t, load_t, load_v)
         omega = profile_value(t, speed_t, speed_v)
+    dydt[10] = omega
+    return fx, fy, load, omega
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
+                offsets, cos_off, sin_off, release, force, dydt, aux):
+    """Right-hand side of eq. 1, and of the drive and loading in bench mode.
+
+    Returns (f_x, f_y, F_y, omega_s): contact force, radial load and shaft speed at t.  ``aux``
+    (:func:`new_aux`) receives the rig's outputs and keeps the cage angle of :func:`cage_trig`.
+    """
+    fx, fy, load, omega = forces_and_rig(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef, offsets,
+                                         cos_off, sin_off, release, force, dydt, aux)
     g = p[P_G]
     ms, rs, ks = p[P_MS], p[P_RS], p[P_KS]
     mp, rp, kp = p[P_MP], p[P_RP], p[P_KP]
@@ -313,7 +326,6 @@ def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
     dydt[7] = (-rp * y[7] - kp * y[2] + fx) / mp
     dydt[8] = (-mp * g - (rp + rr) * y[8] - (kp + kr) * y[3] + rr * y[9] + kr * y[4] + fy) / mp
     dydt[9] = (-mr * g - rr * (y[9] - y[8]) - kr * (y[4] - y[3])) / mr
-    dydt[10] = omega
     return fx, fy, load, omega
 
 
