@@ -1,6 +1,6 @@
 """This engine against the engine of another commit, scenario by scenario, in one command.
 
-    .venv/bin/python benchmarks/engine_versions.py --against REF [--repeats 5] [--duration 2]
+    .venv/bin/python benchmarks/engine_versions.py --against REF [--repeats 5] [--duration 2] [--only TEXT]
 
 Checks REF out into a temporary git worktree, compiles both engines' kernels, then runs each
 scenario alternately in the two trees (fresh processes, same interpreter, one core each in turn)
@@ -54,6 +54,7 @@ def main() -> None:
     parser.add_argument("--against", required=True, help="git ref of the engine to compare with")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
+    parser.add_argument("--only", default="", help="run only the scenarios whose name contains this")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         other = Path(tmp) / "other"
@@ -63,6 +64,8 @@ def main() -> None:
             print(f"this tree against {args.against}, {args.duration:g} s per run, best of {args.repeats}\n")
             print(f"| scenario | {args.against}, s/s | this tree, s/s | ratio |\n|---|---|---|---|")
             for name, scenario in SCENARIOS.items():
+                if args.only not in name:
+                    continue
                 scenario = {**scenario, "simulation": {"sample_rate": 50000, **scenario.get("simulation", {}),
                                                        "duration": args.duration}}
                 times = {ROOT: [], other: []}

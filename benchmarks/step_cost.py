@@ -4,7 +4,7 @@
 
 Times, in ns per 20 us step, the kernel's pieces in loops compiled here from the engine's own
 functions: the two products with a state, the eight with values of N, the four closed-form
-remainders, the four right-hand sides, and recording a sample; then the whole kernel, from a
+remainders, the four right-hand sides (one whole, three of what N needs), and recording a sample; then the whole kernel, from a
 2 s ``simulate()`` of the same scenario.  The pieces run on fixed inputs, so they leave out the
 branches a real run takes (edges, the defects' release); their sum is below the kernel's.
 """
@@ -17,17 +17,18 @@ import numpy as np
 from numba import njit
 
 from app.engine.exponential import M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2, add_forcing, product, remainder
-from app.engine.kernel import derivatives_inline, new_aux, profile_value, record_sample
+from app.engine.kernel import derivatives_inline, forces_and_rig, new_aux, profile_value, record_sample
 from app.engine.model import build_model
 from app.engine.splitting import exponential_operators, linear_part
 from app.scenario import load_scenario
 
 engine = importlib.import_module("app.engine.simulate")  # the module: the package exports the function
+KERNEL_FLAGS = {"error_model": "numpy", "_nrt": False, "fastmath": {"contract", "nsz", "arcp"}}  # the kernel's
 SCENARIO = {"defects": [{"location": "outer"}], "operation": {"mode": "bench", "start": "steady"},
             "simulation": {"sample_rate": 50000, "duration": 2.0}}
 
 
-@njit(error_model="numpy", _nrt=False)
+@njit(**KERNEL_FLAGS)
 def state_products(n, y, S, out):
     for _ in range(n):
         product(S, M_E2, y, out)
@@ -36,7 +37,7 @@ def state_products(n, y, S, out):
         y[1] += out[1] * 1e-30
 
 
-@njit(error_model="numpy", _nrt=False)
+@njit(**KERNEL_FLAGS)
 def forcing_products(n, F, x, out):
     for _ in range(n):
         for m in (M_P2, M_P2, M_C1, M_P2, M_B1, M_B2, M_B4):
@@ -44,7 +45,7 @@ def forcing_products(n, F, x, out):
         add_forcing(F, M_P2, x, out, out, -7e-3)
 
 
-@njit(error_model="numpy", _nrt=False)
+@njit(**KERNEL_FLAGS)
 def remainders(n, f, y, p, L, contact, out):
     for _ in range(n):
         for _ in range(4):
@@ -52,19 +53,23 @@ def remainders(n, f, y, p, L, contact, out):
             y[0] += out[5] * 1e-30
 
 
-@njit(error_model="numpy", _nrt=False)
+@njit(**KERNEL_FLAGS)
 def right_hand_sides(n, y, p, q, st, sv, lt, lv, race, ball, off, co, so, release, force, f, aux):
     total = 0.0
-    for i in range(n):
-        for _ in range(4):
+    for i in range(n):  # as the kernel: the whole right-hand side, then three stages of what N needs
+        y[10] += 1e-5
+        fx, _, _, _ = derivatives_inline(i * 2e-5, y, p, q, st, sv, lt, lv, race, ball, off, co, so, release,
+                                         force, f, aux)
+        total += fx
+        for _ in range(3):
             y[10] += 1e-5
-            fx, _, _, _ = derivatives_inline(i * 2e-5, y, p, q, st, sv, lt, lv, race, ball, off, co, so, release,
-                                             force, f, aux)
+            fx, _, _, _ = forces_and_rig(i * 2e-5, y, p, q, st, sv, lt, lv, race, ball, off, co, so, release,
+                                         force, f, aux)
             total += fx
     return total
 
 
-@njit(error_model="numpy", _nrt=False)
+@njit(**KERNEL_FLAGS)
 def records(n, record, columns, y, f, aux, release, force):
     for i in range(n):
         record_sample(record, i % record.shape[0], columns, y, f, 1.0, 2.0, 3.0, 4.0, aux, release, force, 11)
@@ -99,7 +104,7 @@ def main() -> None:
         "2 products with a state": lambda n: state_products(n, y.copy(), ops.state, out),
         "8 products with N": lambda n: forcing_products(n, ops.forcing, x, out),
         "4 remainders N": lambda n: remainders(n, f, y.copy(), model.params, ops.linear, ops.contact, out),
-        "4 right-hand sides": lambda n: right_hand_sides(n, y.copy(), *rhs),
+        "4 right-hand sides (1 whole, 3 for N)": lambda n: right_hand_sides(n, y.copy(), *rhs),
         "recording a sample": lambda n: records(n, np.zeros((4096, 5)), columns, y, f, new_aux(), np.zeros(n_b),
                                                 np.zeros(n_b)),
     }

@@ -263,6 +263,21 @@ def test_decimation_is_aligned_and_independent_of_chunking():
     assert dec.out[0] == pytest.approx(smooth[0, 40:4040:4], abs=1e-3)
 
 
+@pytest.mark.parametrize("factor", [2, 3, 5, 12, 301])
+def test_the_polyphase_filter_is_the_windowed_dot_product(factor):
+    from app.engine.decimation import _fir_rows
+
+    rng = np.random.default_rng(factor)
+    for taps in (antialias_taps(factor), rng.normal(size=7)):  # taps a multiple of the factor or not
+        x = rng.normal(size=(3, 40 * factor + taps.size + 11))
+        first = 5
+        n = (x.shape[1] - first - taps.size) // factor + 1
+        out = np.empty((3, n))
+        _fir_rows(x, taps, first, factor, n, out)
+        windows = np.stack([x[:, first + k * factor:first + k * factor + taps.size] for k in range(n)], axis=1)
+        assert np.abs(out - windows @ taps).max() < 1e-12 * np.abs(x).max() * np.abs(taps).sum()
+
+
 def test_each_ball_enters_the_load_zone_once_per_cage_turn():
     from app.engine.kernel import update_slip
     from app.engine.model import P_CAGE_RATIO, build_model

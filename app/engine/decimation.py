@@ -90,17 +90,31 @@ class DifferencedChannels:
             self.plain.push(self.B[m] @ slope + self.C[m] @ x + self.d[m], ext_start + 1)
 
 
-# fastmath lets LLVM vectorise the dot product by reassociating the sum; the result differs from
-# the sequential sum by rounding only (~1e-16 relative) and is the same in every run.
+# Polyphase: with m = i step + p, out[k] = sum_p sum_i taps[m] x[first + (k + i) step + p], and
+# for each phase p the samples x[first + j step + p] are copied once into a contiguous row; then
+# every tap is one multiply-add over all outputs, which LLVM vectorises (fastmath lets it
+# reassociate; the sums differ from the sequential ones by rounding, the same in every run).  A
+# dot product per output was 1.8 times slower: each one short, with a horizontal sum at its end.
 @njit(cache=True, fastmath=True)
 def _fir_rows(x, taps, first, step, n, out):
+    """out[r, k] = sum_m taps[m] x[r, first + k step + m] for k < n."""
+    per_phase = (taps.size + step - 1) // step
+    phase = np.zeros(n + per_phase)
+    total = np.empty(n)
     for r in range(x.shape[0]):
-        for k in range(n):
-            start = first + k * step
-            s = 0.0
-            for m in range(taps.size):
-                s += taps[m] * x[r, start + m]
-            out[r, k] = s
+        total[:] = 0.0
+        for p in range(step):
+            available = min(phase.size, (x.shape[1] - first - p + step - 1) // step)
+            for j in range(available):
+                phase[j] = x[r, first + j * step + p]
+            for i in range(per_phase):
+                m = i * step + p
+                if m >= taps.size:
+                    break
+                tap = taps[m]
+                for k in range(n):
+                    total[k] += tap * phase[k + i]
+        out[r, :n] = total
 
 
 class Decimator:
@@ -160,8 +174,8 @@ class Decimator:
             rows = np.flatnonzero(self.filtered)
             if rows.size:
                 filtered = np.empty((rows.size, n))
-                _fir_rows(np.ascontiguousarray(buf[rows]), self.taps, first_window, self.factor,
-                          n, filtered)
+                source = buf if rows.size == buf.shape[0] else buf[rows]  # buf is contiguous
+                _fir_rows(np.ascontiguousarray(source), self.taps, first_window, self.factor, n, filtered)
                 self.out[rows, self.next_out:k_end] = filtered
             point = np.flatnonzero(~self.filtered)
             if point.size:

@@ -225,7 +225,7 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
     ``splitting.ExponentialOperators``."""
     n = y.size
     f, n1, n2, n3, n4 = work[0], work[1], work[2], work[3], work[4]
-    ey, a, b, c, w = work[5], work[6], work[7], work[8], work[9]  # ey = e^{hL/2} y, for a and b
+    ey, w = work[5], work[9]  # e^{hL/2} y for a and b (work[6], work[7]), e^{hL} y for c (work[8]) and y'
     release, force = ball_work[0], ball_work[1]
     bench = p[P_BENCH] > 0.0
     limit = p[P_MAX_DISPLACEMENT]
@@ -274,22 +274,20 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
         remainder(f, y, fx, fy, load, p, L, contact, n1)
 
         product(state_ops, M_E2, y, ey)
-        add_forcing(forcing_ops, M_P2, n1, ey, a, 1.0)
-        fx, fy, load, omega = forces_and_rig(t + half, a, p, q, speed_t, speed_v, load_t, load_v, active_race,
-                                             active_ball, offsets, cos_off, sin_off, release, force, f, aux)
-        remainder(f, a, fx, fy, load, p, L, contact, n2)
-
-        add_forcing(forcing_ops, M_P2, n2, ey, b, 1.0)
-        fx, fy, load, omega = forces_and_rig(t + half, b, p, q, speed_t, speed_v, load_t, load_v, active_race,
-                                             active_ball, offsets, cos_off, sin_off, release, force, f, aux)
-        remainder(f, b, fx, fy, load, p, L, contact, n3)
-
-        product(state_ops, M_E, y, w)  # e^{hL} y, for c and for y'
-        add_forcing(forcing_ops, M_C1, n1, w, c, 1.0)
-        add_forcing(forcing_ops, M_P2, n3, c, c, 2.0)
-        fx, fy, load, omega = forces_and_rig(t + h, c, p, q, speed_t, speed_v, load_t, load_v, active_race,
-                                             active_ball, offsets, cos_off, sin_off, release, force, f, aux)
-        remainder(f, c, fx, fy, load, p, L, contact, n4)
+        # The three later stages in a loop: one copy of the right-hand side in the compiled
+        # kernel instead of three, for a shorter first compilation.
+        for stage in range(3):
+            x = work[6 + stage]  # a, b, c; their N go to n2, n3, n4
+            if stage < 2:
+                add_forcing(forcing_ops, M_P2, work[1 + stage], ey, x, 1.0)
+            else:
+                product(state_ops, M_E, y, w)  # e^{hL} y, for c and for y'
+                add_forcing(forcing_ops, M_C1, n1, w, x, 1.0)
+                add_forcing(forcing_ops, M_P2, n3, x, x, 2.0)
+            at = t + half if stage < 2 else t + h
+            fx, fy, load, omega = forces_and_rig(at, x, p, q, speed_t, speed_v, load_t, load_v, active_race,
+                                                 active_ball, offsets, cos_off, sin_off, release, force, f, aux)
+            remainder(f, x, fx, fy, load, p, L, contact, work[2 + stage])
 
         for k in range(FIRST_FORCED, n):
             n2[k] += n3[k]

@@ -33,7 +33,7 @@ from app.scenario.models import Scenario, load_scenario
 from app.signals import write_npz
 
 # Bump whenever a change alters simulated numbers: results are cached and compared by it.
-ENGINE_VERSION = "0.6.0"
+ENGINE_VERSION = "0.7.0"
 
 CHUNK_STEPS = 16384
 
