@@ -54,7 +54,10 @@ def write_npz(target: str | Path | BinaryIO, channels: dict[str, np.ndarray], sc
                 np.lib.format.write_array(entry, values, allow_pickle=False)
 
 
-SAMPLE_BYTES = 65536  # what _compresses tries
+# What _compresses tries.  16 kB judge as 64 kB did on every channel of the bench (the ratios
+# differ by about 1 %, far from the 10 % that decides) and cost a quarter: at 64 kB the trial was
+# half of a job's packing time.
+SAMPLE_BYTES = 16384
 MIN_SAVING = 0.1  # of an entry's bytes: below this, deflate costs more time than it saves space
 
 

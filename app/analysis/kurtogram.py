@@ -48,10 +48,21 @@ def _spectral_kurtosis(band: np.ndarray) -> float:
 
 
 def _bands(spectrum: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
-    """SK and energy of each of ``n_bands`` equal bands of a one-sided spectrum."""
+    """SK and energy of each of ``n_bands`` equal bands of a one-sided spectrum.
+
+    The bands of one width (the rounded edges give at most two) are transformed together, one
+    inverse FFT per width instead of one per band: a job's analysis made 440 of these calls."""
     edges = np.linspace(0, spectrum.size, n_bands + 1).round().astype(int)
-    sk = np.array([_spectral_kurtosis(spectrum[a:b]) for a, b in zip(edges[:-1], edges[1:])])
-    energy = np.array([np.vdot(spectrum[a:b], spectrum[a:b]).real for a, b in zip(edges[:-1], edges[1:])])
+    widths = np.diff(edges)
+    sk, energy = np.zeros(n_bands), np.zeros(n_bands)
+    for width in np.unique(widths[widths > 0]):
+        which = np.flatnonzero(widths == width)
+        parts = spectrum[edges[which, None] + np.arange(width)]
+        power = np.abs(np.fft.ifft(parts, axis=1)) ** 2
+        mean = power.mean(axis=1)
+        fourth = np.einsum("ij,ij->i", power, power) / width
+        sk[which] = np.divide(fourth, mean * mean, out=np.full(which.size, 2.0), where=mean > 0) - 2.0
+        energy[which] = np.einsum("ij,ij->i", parts.real, parts.real) + np.einsum("ij,ij->i", parts.imag, parts.imag)
     return sk, energy
 
 

@@ -22,7 +22,8 @@ def signal_metrics(x: np.ndarray) -> SignalMetrics:
     """Metrics of the fluctuating part of ``x`` (mean removed)."""
     x = np.asarray(x, dtype=float)
     x = x - x.mean()
-    rms = float(np.sqrt(np.mean(x**2)))
+    power = x * x  # not x**4 below: a float power took ten times as long
+    rms = float(np.sqrt(np.mean(power)))
     peak = float(np.max(np.abs(x)))
-    kurtosis = float(np.mean(x**4) / rms**4) if rms > 0 else 0.0
+    kurtosis = float(power.dot(power) / x.size / rms**4) if rms > 0 else 0.0
     return SignalMetrics(rms=rms, peak=peak, crest_factor=peak / rms if rms > 0 else 0.0, kurtosis=kurtosis)
