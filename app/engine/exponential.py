@@ -215,7 +215,10 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, r
                 jumps[0, r] -= (at - 0.5) * jump
 
 
-@njit(cache=True, error_model="numpy", nogil=True, _nrt=False, fastmath={"contract", "nsz", "arcp"})
+# fastmath without nnan and ninf, which would let LLVM drop the divergence check's isfinite, and
+# without afn (approximate sqrt, cos and sin).
+@njit(cache=True, error_model="numpy", nogil=True, _nrt=False,
+      fastmath={"contract", "nsz", "arcp", "reassoc"})
 def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                 base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off, record,
                                 columns, rig_rows, L, contact, state_ops, forcing_ops, rk4_step, averaged, work,
