@@ -85,7 +85,7 @@ def main():
     times = sorted(t for t, _ in results)
     codes = [code for _, code in results]
     d, t = statistics.median(direct), statistics.median(through)
-    print(f"| measure | value |\n|---|---|")
+    print("| measure | value |\n|---|---|")
     print(f"| tiny job, direct simulate() (median of {args.jobs}) | {1e3 * d:.1f} ms |")
     print(f"| tiny job, through API + queue + worker (median of {args.jobs}) | {1e3 * t:.1f} ms |")
     print(f"| queue overhead per job | {1e3 * (t - d):.1f} ms |")
