@@ -105,7 +105,8 @@ def add_forcing(M, m, x, base, out, scale):
 @njit(cache=True, error_model="numpy", inline="always")
 def product(M, m, x, out):
     """out = M[m] x."""
-    # base = 0 * x (not a cleared array: see above); every state is in a block or the rest.
+    # The base is the constant ZERO, not an array cleared here (see above); every state is in a
+    # block or the rest, so every row is written.
     add_block(M, m, x, ZERO, out, HORIZONTAL, HORIZONTAL_AT, 0, 1.0)
     add_block(M, m, x, ZERO, out, VERTICAL, VERTICAL_AT, 0, 1.0)
     add_rest(M, m, x, ZERO, out, 1.0)
