@@ -40,11 +40,13 @@ class Kurtogram:
         return np.linspace(0.0, self.fs / 2, n + 1)
 
 
-def _spectral_kurtosis(band: np.ndarray) -> float:
-    """SK of the complex envelope whose spectrum is ``band``: E|c|^4 / (E|c|^2)^2 - 2."""
-    power = np.abs(np.fft.ifft(band)) ** 2
-    mean = power.mean()
-    return float(power.dot(power) / power.size / (mean * mean) - 2.0) if mean > 0 else 0.0
+def _spectral_kurtosis(bands: np.ndarray) -> np.ndarray:
+    """SK of the complex envelope whose spectrum is each row of ``bands`` (the last axis):
+    E|c|^4 / (E|c|^2)^2 - 2, and 0 for an envelope without power."""
+    power = np.abs(np.fft.ifft(bands, axis=-1)) ** 2
+    mean = power.mean(axis=-1)
+    fourth = np.einsum("...i,...i->...", power, power) / power.shape[-1]
+    return np.divide(fourth, mean * mean, out=np.full(mean.shape, 2.0), where=mean > 0) - 2.0
 
 
 def _bands(spectrum: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
@@ -58,10 +60,7 @@ def _bands(spectrum: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
     for width in np.unique(widths[widths > 0]):
         which = np.flatnonzero(widths == width)
         parts = spectrum[edges[which, None] + np.arange(width)]
-        power = np.abs(np.fft.ifft(parts, axis=1)) ** 2
-        mean = power.mean(axis=1)
-        fourth = np.einsum("ij,ij->i", power, power) / width
-        sk[which] = np.divide(fourth, mean * mean, out=np.full(which.size, 2.0), where=mean > 0) - 2.0
+        sk[which] = _spectral_kurtosis(parts)
         energy[which] = np.einsum("ij,ij->i", parts.real, parts.real) + np.einsum("ij,ij->i", parts.imag, parts.imag)
     return sk, energy
 
@@ -79,7 +78,7 @@ def band_kurtosis(x: np.ndarray, fs: float, band: tuple[float, float], noise_flo
     spectrum = np.fft.rfft(x - x.mean())
     freqs = np.fft.rfftfreq(x.size, 1 / fs)
     part = spectrum[(freqs >= band[0]) & (freqs < band[1])]
-    sk = _spectral_kurtosis(part)
+    sk = float(_spectral_kurtosis(part))
     return float(_with_noise_floor(sk, np.vdot(part, part).real, part.size, noise_floor**2 * x.size))
 
 

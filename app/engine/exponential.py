@@ -216,8 +216,8 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, r
                 jumps[0, r] -= (at - 0.5) * jump
 
 
-# fastmath without nnan and ninf, which would let LLVM drop the divergence check's isfinite, and
-# without afn (approximate sqrt, cos and sin).
+# nogil: heartbeat threads run meanwhile.  fastmath without nnan and ninf, which would let LLVM
+# drop the divergence check's isfinite, and without afn (approximate sqrt, cos and sin).
 @njit(cache=True, error_model="numpy", nogil=True, _nrt=False,
       fastmath={"contract", "nsz", "arcp", "reassoc"})
 def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v, race, balldef,

@@ -101,7 +101,7 @@ def linear_part(model: BearingModel, y_equilibrium: np.ndarray) -> np.ndarray:
     # +f_x / m_p, +f_y / m_p of u = x_s - x_p, v = y_s - y_p).  Then N = f - L y holds to
     # rounding in the closed form of the kernel (exponential.remainder), which knows only K.
     ms, mp = model.params[P_MS], model.params[P_MP]
-    k_xx, k_yy = L[7, 0] * mp, L[8, 1] * mp
+    k_xx, k_yy = contact_terms(L, model)[:2]
     params = healthy.params.copy()
     params[P_KB] = 0.0
     supports = dataclasses.replace(healthy, params=params)

@@ -1,10 +1,11 @@
 """The result cache: a job whose scenario was simulated before reuses that result.
 
 Same canonical scenario (seed included: ``scenario_hash``), same team, same engine version, signals
-not pruned, and an analysis and a report if this job wants them: the result row is copied and names the same stored
-signals (content-addressed, ``app.store.blobs``: never a second copy), the artefacts are copied inside
-the database (``INSERT ... SELECT``, no blob passes through Python); the queue then makes the job
-succeeded at birth, with ``cached_from`` naming the job that ran the simulation.
+not pruned, and an analysis and a report if this job wants them: the result row is copied and
+names the same stored signals (content-addressed, ``app.store.blobs``: never a second copy), the
+artefacts are copied inside the database (``INSERT ... SELECT``, no blob passes through Python);
+the queue then makes the job succeeded at birth, with ``cached_from`` naming the job that ran the
+simulation.
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker, undefer
 
 from app.jobs import cache
-from app.scenario.models import Scenario
+from app.scenario.models import Scenario, canonical_hash
 from app.jobs.output import ArtefactData
 from app.store import blobs
 from app.store.db import transaction, utcnow
@@ -46,8 +46,8 @@ def request_hash(scenario: Scenario, priority: int, tags: list[str], report: boo
 
 def new_job(scenario: Scenario, **fields) -> Job:
     """A queued simulation job (not yet added to a session); ``fields`` as for :func:`_queued`."""
-    document = scenario.canonical_json()  # once: the hash is of the same text (Scenario.content_hash)
-    return _queued(document, hashlib.sha256(document.encode()).hexdigest(), **fields)
+    document = scenario.canonical_json()  # once: the hash is of the same text
+    return _queued(document, canonical_hash(document), **fields)
 
 
 def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),

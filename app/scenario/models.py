@@ -412,7 +412,13 @@ class Scenario(_Model):
 
     def content_hash(self) -> str:
         """SHA-256 of :meth:`canonical_json`: equal for scenarios that simulate identically."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+        return canonical_hash(self.canonical_json())
+
+
+def canonical_hash(document: str) -> str:
+    """:meth:`Scenario.content_hash` of the scenario whose :meth:`Scenario.canonical_json` is
+    ``document`` (for a caller that has that text already)."""
+    return hashlib.sha256(document.encode()).hexdigest()
 
 
 def _channel_problem(name: str, n_balls: int) -> str | None:
