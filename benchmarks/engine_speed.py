@@ -148,17 +148,20 @@ def scaling(repeats: int) -> list[tuple]:
     return rows
 
 
-def start_up() -> dict:
-    """Wall time of `bench simulate` on a 10 ms scenario: with an empty kernel cache, then again."""
+def start_up(tree: Path | None = None) -> dict:
+    """Wall time of `bench simulate` on a 10 ms scenario: with an empty kernel cache, then again;
+    of the project checked out at ``tree`` if given (``engine_versions.py --cold``)."""
     with tempfile.TemporaryDirectory() as folder:
         spec = Path(folder) / "s.json"
         spec.write_text(json.dumps(with_simulation(BENCH, duration=0.01)))
         env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(folder) / "cache")}
+        if tree is not None:
+            env["PYTHONPATH"] = str(tree)
         times = {}
         for name in ("cold", "warm"):
             started = time.perf_counter()
             subprocess.run([sys.executable, "-m", "app.cli", "simulate", str(spec), "-o", str(Path(folder) / "o.npz"),
-                            "-q"], env=env, check=True)
+                            "-q"], env=env, check=True, cwd=tree)
             times[name] = time.perf_counter() - started
         return times
 

@@ -1,11 +1,15 @@
 """This engine against the engine of another commit, scenario by scenario, in one command.
 
     .venv/bin/python benchmarks/engine_versions.py --against REF [--repeats 5] [--duration 2] [--only TEXT]
+        [--cold N]
 
 Checks REF out into a temporary git worktree, compiles both engines' kernels, then runs each
 scenario alternately in the two trees (fresh processes, same interpreter, one core each in turn)
-and prints the best wall time per simulated second of each and their ratio.  Alternating in one
-command is what makes the ratio trustworthy on a shared, noisy machine.
+and prints the best wall time per simulated second of each, their ratio, and the largest
+difference between their outputs (relative to each channel's largest value; 0: bit for bit).
+Alternating in one command is what makes the ratio trustworthy on a shared, noisy machine.
+``--cold N`` then times N cold starts of each tree the same way (``engine_speed.start_up``: an
+empty kernel cache).
 """
 
 import argparse
@@ -14,6 +18,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -38,15 +44,26 @@ from app.engine import simulate
 scenario = json.loads(sys.argv[2])
 simulate({**scenario, "simulation": {**scenario.get("simulation", {}), "duration": 0.05}})  # load the kernels
 start = time.perf_counter()
-simulate(scenario)
+result = simulate(scenario)
 print(time.perf_counter() - start)
+if len(sys.argv) > 3:
+    import numpy as np
+    np.savez(sys.argv[3], **result.channels)
 """
 
 
-def wall_time(tree: Path, scenario: dict) -> float:
-    done = subprocess.run([sys.executable, "-c", TIMER, str(tree), json.dumps(scenario)], capture_output=True,
-                          text=True, check=True, cwd=tree)
+def wall_time(tree: Path, scenario: dict, outputs: Path | None = None) -> float:
+    """Seconds of one ``simulate(scenario)`` in a fresh process of ``tree``; its channels saved
+    to ``outputs`` (an .npz) if given."""
+    command = [sys.executable, "-c", TIMER, str(tree), json.dumps(scenario)] + ([str(outputs)] if outputs else [])
+    done = subprocess.run(command, capture_output=True, text=True, check=True, cwd=tree)
     return float(done.stdout.strip().splitlines()[-1])
+
+
+def largest_difference(a: Path, b: Path) -> float:
+    """The largest difference between the two runs' channels, relative to each channel's largest value."""
+    with np.load(a) as x, np.load(b) as y:
+        return max(float(np.max(np.abs(x[k] - y[k])) / (np.max(np.abs(x[k])) or 1.0)) for k in x.files)
 
 
 def main() -> None:
@@ -55,6 +72,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     parser.add_argument("--only", default="", help="run only the scenarios whose name contains this")
+    parser.add_argument("--cold", type=int, default=0, help="cold starts of each tree after the table")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         other = Path(tmp) / "other"
@@ -62,18 +80,29 @@ def main() -> None:
                        capture_output=True)
         try:
             print(f"this tree against {args.against}, {args.duration:g} s per run, best of {args.repeats}\n")
-            print(f"| scenario | {args.against}, s/s | this tree, s/s | ratio |\n|---|---|---|---|")
+            print(f"| scenario | {args.against}, s/s | this tree, s/s | ratio | outputs differ by |\n"
+                  "|---|---|---|---|---|")
             for name, scenario in SCENARIOS.items():
                 if args.only not in name:
                     continue
                 scenario = {**scenario, "simulation": {"sample_rate": 50000, **scenario.get("simulation", {}),
                                                        "duration": args.duration}}
                 times = {ROOT: [], other: []}
+                saved = {ROOT: Path(tmp) / "this.npz", other: Path(tmp) / "other.npz"}
                 for _ in range(args.repeats):
                     for tree in (other, ROOT):
-                        times[tree].append(wall_time(tree, scenario) / args.duration)
+                        times[tree].append(wall_time(tree, scenario, saved[tree]) / args.duration)
                 old, new = min(times[other]), min(times[ROOT])
-                print(f"| {name} | {old:.4f} | {new:.4f} | {new / old:.2f} |", flush=True)
+                difference = largest_difference(saved[other], saved[ROOT])
+                print(f"| {name} | {old:.4f} | {new:.4f} | {new / old:.2f} | {difference:.2g} |", flush=True)
+            if args.cold:
+                from engine_speed import start_up  # this folder is on the path of a script
+
+                print(f"\n| start of `bench simulate`, s | {args.against} | this tree |\n|---|---|---|")
+                for _ in range(args.cold):
+                    old, new = start_up(other), start_up(ROOT)
+                    for kind in ("cold", "warm"):
+                        print(f"| {kind} | {old[kind]:.1f} | {new[kind]:.1f} |", flush=True)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(other)], cwd=ROOT, check=False)
 

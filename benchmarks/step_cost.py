@@ -3,10 +3,12 @@
     .venv/bin/python benchmarks/step_cost.py [--repeats 200000]
 
 Times, in ns per 20 us step, the kernel's pieces in loops compiled here from the engine's own
-functions: the two products with a state, the eight with values of N, the four closed-form
-remainders, the four right-hand sides (one whole, three of what N needs), and recording a sample; then the whole kernel, from a
-2 s ``simulate()`` of the same scenario.  The pieces run on fixed inputs, so they leave out the
-branches a real run takes (edges, the defects' release); their sum is below the kernel's.
+functions with the kernel's flags: the two products with a state, the eight with values of N,
+the four closed-form remainders, the four right-hand sides (one whole, three of what N needs),
+one contact evaluation on its own (ns per evaluation), and recording a sample; then the whole
+kernel, from a 2 s ``simulate()`` of the same scenario.  The pieces run on fixed inputs, so they
+leave out the branches a real run takes (edges, the defects' release); their sum is below the
+kernel's.
 """
 
 import argparse
@@ -17,7 +19,9 @@ import numpy as np
 from numba import njit
 
 from app.engine.exponential import M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2, add_forcing, product, remainder
-from app.engine.kernel import derivatives_inline, forces_and_rig, new_aux, profile_value, record_sample
+from app.engine.kernel import (
+    contact_forces_at, derivatives_inline, forces_and_rig, new_aux, profile_value, record_sample,
+)
 from app.engine.model import build_model
 from app.engine.splitting import exponential_operators, linear_part
 from app.scenario import load_scenario
@@ -70,6 +74,17 @@ def right_hand_sides(n, y, p, q, st, sv, lt, lv, race, ball, off, co, so, releas
 
 
 @njit(**KERNEL_FLAGS)
+def contacts(n, y, p, race, ball, off, co, so, release, force):
+    total = 0.0
+    for _ in range(n):
+        y[0] += 1e-12  # a dependency, as above
+        fx, _ = contact_forces_at(y[0] - y[2], y[1] - y[3], y[10], 0.6, 0.8, p, race, ball, off, co, so, release,
+                                  force)
+        total += fx
+    return total
+
+
+@njit(**KERNEL_FLAGS)
 def records(n, record, columns, y, f, aux, release, force):
     for i in range(n):
         record_sample(record, i % record.shape[0], columns, y, f, 1.0, 2.0, 3.0, 4.0, aux, release, force, 11)
@@ -105,6 +120,8 @@ def main() -> None:
         "8 products with N": lambda n: forcing_products(n, ops.forcing, x, out),
         "4 remainders N": lambda n: remainders(n, f, y.copy(), model.params, ops.linear, ops.contact, out),
         "4 right-hand sides (1 whole, 3 for N)": lambda n: right_hand_sides(n, y.copy(), *rhs),
+        "one contact evaluation, nine balls, no defect active (not per step)":
+            lambda n: contacts(n, y.copy(), model.params, model.race_defects[:0], model.ball_defects[:0], *rhs[8:13]),
         "recording a sample": lambda n: records(n, np.zeros((4096, 5)), columns, y, f, new_aux(), np.zeros(n_b),
                                                 np.zeros(n_b)),
     }
@@ -113,7 +130,8 @@ def main() -> None:
         print(f"| {name} | {per_step(call, args.repeats):.0f} |")
     engine.simulate({**SCENARIO, "simulation": {**SCENARIO["simulation"], "duration": 0.05}})
     result = min((engine.simulate(SCENARIO) for _ in range(3)), key=lambda r: r.wall_time)
-    print(f"| the whole simulate() (kernel, decimator, set-up) | {result.wall_time / result.internal_steps * 1e9:.0f} |")
+    per_step_ns = result.wall_time / result.internal_steps * 1e9
+    print(f"| the whole simulate() (kernel, decimator, set-up) | {per_step_ns:.0f} |")
 
 
 if __name__ == "__main__":

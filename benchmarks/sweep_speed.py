@@ -36,6 +36,15 @@ def sweep_body(members: int, duration: float) -> dict:
             "design": {"type": "factorial", "seed": 1}}
 
 
+def timed_sweep(c: httpx.Client, body: dict) -> tuple[float, str]:
+    """Seconds from ``POST /v1/sweeps`` until every member has finished, and the sweep's id."""
+    started = time.perf_counter()
+    sweep = c.post("/v1/sweeps", json=body).json()
+    while c.get(f"/v1/sweeps/{sweep['id']}").json()["status"] in ("queued", "running"):
+        time.sleep(0.1)  # a cheap read; a coarser poll would add up to its period to the time
+    return time.perf_counter() - started, sweep["id"]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--members", type=int, default=16)
@@ -56,24 +65,16 @@ def main():
     dataset = {**body, "analysis": False}
 
     with database("sqlite") as url, service(url, workers=2) as base, httpx.Client(base_url=base, timeout=600) as c:
-        started = time.perf_counter()
-        sweep = c.post("/v1/sweeps", json=body).json()
-        while c.get(f"/v1/sweeps/{sweep['id']}").json()["status"] in ("queued", "running"):
-            time.sleep(0.1)  # a cheap read; a coarser poll would add up to its period to the time
-        served = time.perf_counter() - started
+        served, sweep_id = timed_sweep(c, body)
         exports = {}
         for fmt in ("h5", "npz"):
             started = time.perf_counter()
-            r = c.get(f"/v1/sweeps/{sweep['id']}/dataset", params={"format": fmt})
+            r = c.get(f"/v1/sweeps/{sweep_id}/dataset", params={"format": fmt})
             exports[fmt] = (len(r.content), time.perf_counter() - started)
     # On a fresh database too: after the first sweep's 100 MB of signals, SQLite's writes were
     # slower, and the comparison would have measured that.
     with database("sqlite") as url, service(url, workers=2) as base, httpx.Client(base_url=base, timeout=600) as c:
-        started = time.perf_counter()
-        signals_only = c.post("/v1/sweeps", json=dataset).json()
-        while c.get(f"/v1/sweeps/{signals_only['id']}").json()["status"] in ("queued", "running"):
-            time.sleep(0.1)
-        served_signals = time.perf_counter() - started
+        served_signals, _ = timed_sweep(c, dataset)
     with tempfile.TemporaryDirectory() as folder:
         spec = Path(folder) / "sweep.json"
         import json
