@@ -2,6 +2,9 @@
 
 Exit codes: 0 success, 1 the simulation failed (diverged, unsupported), 2 bad input.
 Every failure prints one line on stderr and writes no file.
+
+Only light modules are imported here: each command imports what it needs (NumPy, SciPy, numba,
+pydantic, the service), so that ``bench --help`` and argument errors answer at once.
 """
 
 from __future__ import annotations
@@ -14,12 +17,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-import numpy as np
-
-from pydantic import ValidationError
-
 from app.analysis.constants import DEFAULT_NOISE_FLOOR
-from app.scenario.errors import one_line
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 
@@ -32,8 +30,11 @@ class CliError(Exception):
 
 def _read_scenario(path: str):
     """The scenario of a file (or stdin), validated and within the limits of the settings."""
+    from pydantic import ValidationError
+
     from app.core.config import get_settings
     from app.scenario import load_scenario
+    from app.scenario.errors import one_line
     from app.scenario.limits import ScenarioLimits, check_limits
 
     try:
@@ -154,6 +155,8 @@ def _write_report(report, args) -> None:
 
 
 def cmd_analyze(args: argparse.Namespace) -> None:
+    import numpy as np
+
     from app.analysis import AnalysisError, analyze
     from app.analysis.readers import read_signal
     from app.reports import ReportInput
@@ -332,10 +335,12 @@ def cmd_worker(args: argparse.Namespace) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> None:
+    from pydantic import ValidationError
     from tqdm import tqdm
 
     from app.core.config import get_settings
     from app.engine import SimulationError
+    from app.scenario.errors import one_line
     from app.scenario.limits import ScenarioLimits
     from app.sweeps.dataset import DatasetError
     from app.sweeps.local import run_sweep

@@ -2,8 +2,8 @@
 f - L y, the packed block products against dense ones, the edge clearance against the edge search,
 the rotated cage angle against cos and sin, and the kernel cache against stale code."""
 
+import importlib
 import math
-import sys
 
 import numpy as np
 import pytest
@@ -16,7 +16,7 @@ from app.engine.model import build_model
 from app.engine.splitting import blocks, exponential_operators, linear_part, phi_functions
 from app.scenario import load_scenario
 
-simulate_module = sys.modules["app.engine.simulate"]
+simulate_module = importlib.import_module("app.engine.simulate")  # app.engine.simulate is the function
 H = 20e-6
 
 

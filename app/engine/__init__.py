@@ -1,12 +1,28 @@
-"""The bearing engine: a library first; the CLI and the service call it."""
+"""The bearing engine: a library first; the CLI and the service call it.
 
-from app.engine.errors import SimulationCancelled, SimulationDiverged, SimulationError, UnsupportedScenario
-from app.engine.frequencies import FaultFrequencies, fault_frequencies
-from app.engine.jit_cache import discard_stale_kernels, engine_cache_dir
-from app.engine.simulate import ENGINE_VERSION, SimulationResult, simulate
+The public names below are resolved on first use (PEP 562): importing a light submodule such as
+``app.engine.frequencies`` does not import numba, SciPy or the kernels.  Stale compiled kernels
+are discarded when the first kernel module is imported (``jit_cache.discard_once``).
+"""
 
-# Before any kernel is called, hence loaded from the cache (jit_cache).
-discard_stale_kernels(engine_cache_dir())
+from __future__ import annotations
+
+import sys
+import types
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # what the names are, for readers and type checkers
+    from app.engine.errors import SimulationCancelled, SimulationDiverged, SimulationError, UnsupportedScenario
+    from app.engine.frequencies import FaultFrequencies, fault_frequencies
+    from app.engine.simulate import ENGINE_VERSION, SimulationResult, simulate
+
+_SOURCES = {
+    "app.engine.errors": ("SimulationCancelled", "SimulationDiverged", "SimulationError", "UnsupportedScenario"),
+    "app.engine.frequencies": ("FaultFrequencies", "fault_frequencies"),
+    "app.engine.simulate": ("ENGINE_VERSION", "SimulationResult", "simulate"),
+}
+_LAZY = {name: module for module, names in _SOURCES.items() for name in names}
 
 __all__ = [
     "ENGINE_VERSION",
@@ -19,3 +35,28 @@ __all__ = [
     "fault_frequencies",
     "simulate",
 ]
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(types.ModuleType):
+    """Importing the submodule ``app.engine.simulate`` binds it as the package's attribute
+    ``simulate``; the package's ``simulate`` is the function, as it has always been."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if isinstance(value, types.ModuleType) and _LAZY.get(name) == value.__name__:
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

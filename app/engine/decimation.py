@@ -10,6 +10,8 @@ import numpy as np
 from numba import njit
 from scipy.signal import firwin, kaiserord
 
+from app.engine.jit_cache import discard_once
+
 PASSBAND_EDGE = 0.4  # of the output rate
 STOPBAND_EDGE = 0.5
 STOPBAND_DB = 60.0
@@ -115,6 +117,9 @@ def _fir_rows(x, taps, first, step, n, out):
                 for k in range(n):
                     total[k] += tap * phase[k + i]
         out[r, :n] = total
+
+
+discard_once(_fir_rows)  # stale kernels go before any is called (as in shapes.py)
 
 
 class Decimator:

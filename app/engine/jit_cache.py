@@ -49,12 +49,24 @@ def discard_stale_kernels(cache_dir: Path) -> bool:
     return discarded
 
 
-def engine_cache_dir() -> Path:
-    """Where numba keeps the engine's kernels: ``__pycache__`` beside the sources, or below
-    ``NUMBA_CACHE_DIR`` (numba's locator; private, hence the fallback)."""
-    from app.engine.kernel import derivatives
-
+def engine_cache_dir(kernel) -> Path:
+    """Where numba keeps the engine's kernels, as ``kernel`` (any of the engine's cached
+    dispatchers) locates it: ``__pycache__`` beside the sources, or below ``NUMBA_CACHE_DIR``
+    (numba's locator; private, hence the fallback)."""
     try:
-        return Path(derivatives._cache._cache_path)
+        return Path(kernel._cache._cache_path)
     except AttributeError:
         return ENGINE / "__pycache__"
+
+
+_checked = False
+
+
+def discard_once(kernel) -> None:
+    """:func:`discard_stale_kernels` once per process, called by the first module of kernels to be
+    imported (``shapes``, which ``kernel`` and ``model`` import, and ``decimation``) right after
+    its first definition: before any kernel can be called, hence loaded from the cache."""
+    global _checked
+    if not _checked:
+        _checked = True
+        discard_stale_kernels(engine_cache_dir(kernel))

@@ -10,6 +10,8 @@ import math
 
 from numba import njit
 
+from app.engine.jit_cache import discard_once
+
 HR1, HR2, HR3, HR4 = 1, 2, 3, 4
 
 
@@ -27,3 +29,6 @@ def race_release(phi, span, depth, shape, phi1, phi2):
     if phi < phi2:
         return depth
     return depth * math.cos(0.5 * math.pi * (phi - phi2) / phi1)
+
+
+discard_once(race_release)  # the first kernel module imported: stale kernels go before any is called
