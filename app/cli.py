@@ -18,6 +18,7 @@ import threading
 from pathlib import Path
 
 from app.analysis.constants import DEFAULT_NOISE_FLOOR
+from app.analysis.units import DEFAULT_UNIT, UNITS, normalise_unit
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
 
@@ -61,6 +62,15 @@ def _positive(kind):
         return value
     parse.__name__ = f"positive {kind.__name__}"
     return parse
+
+
+def _unit(text: str) -> str:
+    """An argparse type: a unit as the report writes it (m/s2 is m/s^2), else the text for
+    argparse to refuse among the choices."""
+    try:
+        return normalise_unit(text)
+    except ValueError:
+        return text
 
 
 def _writable(path: str | None) -> None:
@@ -154,18 +164,43 @@ def _write_report(report, args) -> None:
         write_pngs(report, args.figures, figures)
 
 
+GEOMETRY = ("n_balls", "ball_diameter", "pitch_diameter")
+
+
+def _bearing_of(args: argparse.Namespace):
+    """The catalog entry of ``--bearing``, or the bearing of the geometry flags: exactly one of the two."""
+    from app.scenario.catalog import GeometryError, custom_bearing, lookup_bearing
+
+    given = [f"--{name.replace('_', '-')}" for name in GEOMETRY + ("contact_angle",)
+             if getattr(args, name) is not None]
+    if args.bearing is not None and given:
+        raise CliError(f"give --bearing or the geometry ({', '.join(given)}), not both")
+    if args.bearing is not None:
+        try:
+            return lookup_bearing(args.bearing)
+        except KeyError as exc:
+            raise CliError(exc.args[0]) from None
+    missing = [f"--{name.replace('_', '-')}" for name in GEOMETRY if getattr(args, name) is None]
+    if len(missing) == len(GEOMETRY) and not given:
+        raise CliError("the bearing is needed: --bearing DESIGNATION, or its geometry --n-balls, --ball-diameter "
+                       "and --pitch-diameter (m), with --contact-angle (degrees, default 0)")
+    if missing:
+        raise CliError(f"a bearing by its geometry needs {', '.join(missing)} as well")
+    try:
+        return custom_bearing(args.n_balls, args.ball_diameter, args.pitch_diameter, args.contact_angle or 0.0)
+    except GeometryError as exc:
+        flag = "--contact-angle" if exc.field == "contact_angle_deg" else f"--{exc.field.replace('_', '-')}"
+        raise CliError(f"{flag}: {exc}") from None
+
+
 def cmd_analyze(args: argparse.Namespace) -> None:
     import numpy as np
 
     from app.analysis import AnalysisError, analyze
-    from app.analysis.readers import read_signal
+    from app.analysis.readers import ChannelError, read_signal
     from app.reports import ReportInput
-    from app.scenario import lookup_bearing
 
-    try:
-        entry = lookup_bearing(args.bearing)
-    except KeyError as exc:
-        raise CliError(exc.args[0]) from None
+    entry = _bearing_of(args)
     band = "kurtogram"
     if args.full_band:
         band = None
@@ -173,24 +208,38 @@ def cmd_analyze(args: argparse.Namespace) -> None:
         band = tuple(args.band)
     try:
         signal = read_signal(args.signal, args.channel, args.sample_rate)
-        omega = signal.omega if args.speed_hz is None else None
+    except ChannelError as exc:
+        raise CliError(f"{exc} (--channel)" if str(exc).endswith("name one as the channel") else str(exc)) from None
+    except AnalysisError as exc:
+        raise CliError(str(exc)) from None
+    speed_hz, omega, source = args.speed_hz, None, None
+    if speed_hz is None:
+        if signal.omega is not None:
+            omega, source = signal.omega, "the omega column"
+        elif signal.speed_hz is not None:
+            speed_hz, source = signal.speed_hz, f"the file's {signal.speed_source}"
+        else:
+            raise CliError(f"the shaft speed is needed: {Path(args.signal).name} holds none (no omega column, "
+                           f"no speed or rpm), give --speed-hz")
+    try:
         analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
                            pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
-                           speed_hz=args.speed_hz, omega=omega, band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"),
+                           speed_hz=speed_hz, omega=omega, band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"),
                            noise_floor=args.noise_floor)
     except AnalysisError as exc:
         raise CliError(str(exc)) from None
+    speed = f"{analysis.speed_hz:.3f} Hz" + (f" (from {source})" if source else "")
     if args.json:
-        print(json.dumps(analysis.summary(), indent=2))
+        print(json.dumps({**analysis.summary(), "unit": args.unit}, indent=2))
     else:
         d = analysis.diagnosis
-        print(f"{Path(args.signal).name} [{signal.channel}], {signal.fs:g} Hz, {entry.designation} at "
-              f"{analysis.speed_hz:.3f} Hz: {d.label} (confidence {d.confidence:.2f}): {d.reason}")
+        print(f"{Path(args.signal).name} [{signal.channel}] in {args.unit}, {signal.fs:g} Hz, {entry.designation} at "
+              f"{speed}: {d.label} (confidence {d.confidence:.2f}): {d.reason}")
     report = ReportInput(
         title=f"Measured signal: {Path(args.signal).name}", time=np.arange(signal.x.size) / signal.fs,
         signal=signal.x, channel=signal.channel, unit=args.unit, analysis=analysis, omega=omega,
         details={"file": str(args.signal), "bearing": f"{entry.designation} ({entry.description})",
-                 "speed": f"{analysis.speed_hz:.3f} Hz" + (" (from the omega column)" if omega is not None else "")},
+                 "unit": args.unit, "speed": speed},
     )
     _write_report(report, args)
 
@@ -510,12 +559,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--channel", default="acc_sensor", help="channel to analyse (default: acc_sensor)")
     p.set_defaults(func=cmd_simulate)
 
-    p = sub.add_parser("analyze", help="envelope analysis and diagnosis of a measured signal")
-    p.add_argument("signal", help="CSV (header optional), NPZ or WAV file")
-    p.add_argument("--bearing", required=True, help="catalog designation, e.g. 6205")
-    p.add_argument("--speed-hz", type=_positive(float), help="shaft speed, Hz (default: the file's omega column)")
+    p = sub.add_parser("analyze", help="envelope analysis and diagnosis of a measured signal",
+                       description="Envelope analysis and diagnosis of a measured signal. The bearing is a "
+                                   "catalog designation (--bearing) or its geometry (--n-balls, --ball-diameter, "
+                                   "--pitch-diameter, --contact-angle).")
+    p.add_argument("signal", help="measured file: MAT (v5 or v7.3: a CWRU X<nnn>_DE_time layout, a struct such "
+                                  "as bearing.gs, plain variables), delimited text (CSV, TSV, TXT, DAT; comma, "
+                                  "semicolon, tab or whitespace; header optional), NPZ or WAV")
+    p.add_argument("--bearing", help="catalog designation, e.g. 6205 (or give the geometry instead)")
+    p.add_argument("--n-balls", type=_positive(int), help="the bearing by its geometry: number of balls")
+    p.add_argument("--ball-diameter", type=_positive(float), help="ball diameter, m")
+    p.add_argument("--pitch-diameter", type=_positive(float), help="pitch diameter, m")
+    p.add_argument("--contact-angle", type=float, help="contact angle, degrees (default 0)")
+    p.add_argument("--speed-hz", type=_positive(float), help="shaft speed, Hz (default: the file's omega column, "
+                                                             "or its speed, e.g. CWRU's X<nnn>RPM)")
     p.add_argument("--sample-rate", type=_positive(float), help="sample rate, Hz (default: from the file)")
-    p.add_argument("--channel", help="column name or index (default: acc_sensor, acc_x or the first)")
+    p.add_argument("--channel", help="column name or 0-based index, or MAT variable (X130_DE_time, DE, FE, BA, "
+                                     "bearing.gs) (default: acc_sensor, acc_x or the first column; a MAT file's "
+                                     "only signal or its drive end DE)")
     band = p.add_mutually_exclusive_group()
     band.add_argument("--band", type=float, nargs=2, metavar=("LOW", "HIGH"), help="demodulation band, Hz")
     band.add_argument("--full-band", action="store_true", help="demodulate the whole band (no kurtogram)")
@@ -524,10 +585,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "dominate the spectrum)")
     p.add_argument("--noise-floor", type=float, default=DEFAULT_NOISE_FLOOR,
                    help=f"sensor noise RMS in the signal's unit (default {DEFAULT_NOISE_FLOOR:g}, about 1 mg in m/s^2)")
-    p.add_argument("--unit", default="m/s^2", help="unit of the signal, for the report (default m/s^2)")
+    p.add_argument("--unit", type=_unit, choices=UNITS, default=DEFAULT_UNIT,
+                   help=f"unit of the signal, stated in the output and the report (default {DEFAULT_UNIT}; "
+                        f"m/s2 is m/s^2)")
     p.add_argument("--report", help="write the report as this PDF")
     p.add_argument("--figures", help="write the report's figures as PNG files into this folder")
-    p.add_argument("--json", action="store_true", help="print the analysis summary as JSON")
+    p.add_argument("--json", action="store_true", help="print the analysis summary as JSON (with its unit)")
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("frequencies", help="characteristic defect frequencies of a bearing")

@@ -126,3 +126,106 @@ def test_serve_says_where_it_is_once_ready_and_ctrl_c_is_a_clean_exit(tmp_path):
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=90) == 0, log_tail(proc)
+
+
+# --- bench analyze: MAT files, units, a bearing by its geometry ----------------------------------
+
+MEASURED = Path(__file__).resolve().parent.parent.parent / "shared" / "measured"
+MFPT = {"n_balls": 8, "ball_diameter": 0.235 * 0.0254, "pitch_diameter": 1.245 * 0.0254}
+
+
+def outer_race_impacts(fs=20000.0, seconds=2.0, shaft_hz=25.0, seed=0):
+    """Noise with a decaying 3 kHz ring at every outer-race ball pass of the MFPT bearing, in g."""
+    from app.engine.frequencies import fault_frequencies
+
+    bpfo = fault_frequencies(shaft_hz=shaft_hz, **MFPT).bpfo
+    t = np.arange(int(fs * seconds)) / fs
+    x = np.random.default_rng(seed).normal(0, 0.05, t.size)
+    ring = np.exp(-t[:200] * 2000) * np.sin(2 * np.pi * 3000 * t[:200])
+    for start in (np.arange(0, seconds, 1 / bpfo) * fs).astype(int):
+        x[start:start + ring.size] += ring[:x.size - start]
+    return x
+
+
+def test_analyze_reads_a_struct_mat_file_with_its_rate_and_speed_and_states_the_unit(tmp_path):
+    import scipy.io
+
+    path = tmp_path / "mfpt.mat"
+    scipy.io.savemat(path, {"bearing": {"gs": outer_race_impacts(), "sr": 20000.0, "rate": 25.0, "load": 270.0}})
+    geometry = ["--n-balls", "8", "--ball-diameter", str(MFPT["ball_diameter"]),
+                "--pitch-diameter", str(MFPT["pitch_diameter"])]
+    done = bench("analyze", str(path), *geometry, "--unit", "g", "--json", "--report", str(tmp_path / "r.pdf"))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["unit"] == "g" and summary["speed_hz"] == 25.0 and summary["fs"] == 20000
+    assert summary["characteristic_frequencies"]["bpfo"] == pytest.approx(81.125, rel=1e-3)
+    assert (tmp_path / "r.pdf").read_bytes().startswith(b"%PDF")
+    text = bench("analyze", str(path), *geometry, "--contact-angle", "0", "--unit", "m/s2")
+    assert text.returncode == 0, text.stderr
+    assert text.stdout.startswith("mfpt.mat [bearing.gs] in m/s^2, 20000 Hz, custom at 25.000 Hz "
+                                  "(from the file's rate): "), text.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--bearing", "6205", "--n-balls", "9"], "give --bearing or the geometry (--n-balls), not both"),
+    ([], "the bearing is needed: --bearing DESIGNATION, or its geometry"),
+    (["--n-balls", "9", "--pitch-diameter", "0.04"], "needs --ball-diameter as well"),
+    (["--n-balls", "9", "--ball-diameter", "0.05", "--pitch-diameter", "0.04"],
+     "--ball-diameter: ball diameter 0.05 m must be smaller than the pitch diameter 0.04 m"),
+    (["--n-balls", "9", "--ball-diameter", "0.008", "--pitch-diameter", "0.04", "--contact-angle", "95"],
+     "--contact-angle: contact angle 95 degrees"),
+    (["--bearing", "7777"], "unknown bearing designation '7777'"),
+])
+def test_analyze_needs_exactly_one_bearing_and_a_possible_one(tmp_path, args, message):
+    path = tmp_path / "m.csv"
+    path.write_text("\n".join(str(v) for v in outer_race_impacts(seconds=0.5)))
+    done = bench("analyze", str(path), "--sample-rate", "20000", "--speed-hz", "25", *args)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+
+
+def test_analyze_refuses_a_unit_it_does_not_know():
+    done = bench("analyze", "m.csv", "--bearing", "6205", "--unit", "furlong")
+    assert done.returncode == 2 and "invalid choice: 'furlong'" in done.stderr
+
+
+def test_analyze_lists_the_signals_of_an_ambiguous_mat_file_and_needs_a_speed(tmp_path):
+    import scipy.io
+
+    x = outer_race_impacts(seconds=0.5)
+    path = tmp_path / "two.mat"
+    scipy.io.savemat(path, {"front": x, "back": -x, "fs": 20000.0})
+    done = bench("analyze", str(path), "--bearing", "mfpt", "--speed-hz", "25")
+    assert done.returncode == 2
+    assert done.stderr.strip() == ("bench analyze: error: two.mat holds several signals: front (10000), back (10000); "
+                                   "name one as the channel (--channel)")
+    done = bench("analyze", str(path), "--bearing", "mfpt", "--channel", "back")
+    assert done.returncode == 2 and "the shaft speed is needed: two.mat holds none" in done.stderr
+
+
+def test_the_help_lists_the_formats_and_needs_no_heavy_import():
+    done = bench("analyze", "--help")
+    assert done.returncode == 0 and "MAT (v5 or v7.3" in done.stdout and "delimited text" in done.stdout
+    probe = subprocess.run([sys.executable, "-c", "import sys, app.cli; app.cli.build_parser(); "
+                            "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'matplotlib', 'pydantic') "
+                            "if m in sys.modules))"], capture_output=True, text=True, timeout=60)
+    assert probe.stdout.strip() == "[]", probe.stdout + probe.stderr
+
+
+def test_analyze_reads_a_cwru_recording_with_the_speed_of_its_rpm_variable(tmp_path):
+    import lzma
+
+    source = MEASURED / "cwru" / "130.mat.xz"
+    if not source.is_file():
+        pytest.skip(f"the real recording CWRU 130 is not here ({MEASURED} is absent)")
+    path = tmp_path / "130.mat"
+    path.write_bytes(lzma.open(source).read())
+    done = bench("analyze", str(path), "--bearing", "6205", "--sample-rate", "12000", "--unit", "g", "--json")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads(done.stdout)
+    assert summary["unit"] == "g" and summary["speed_hz"] == pytest.approx(1796 / 60)
+    assert summary["fs"] == 12000
+    done = bench("analyze", str(path), "--bearing", "6205", "--sample-rate", "12000", "--channel", "FE", "--unit", "g")
+    assert done.returncode == 0 and done.stdout.startswith("130.mat [X130_FE_time] in g, 12000 Hz, 6205 at "
+                                                           "29.933 Hz (from the file's X130RPM): "), done.stdout

@@ -84,7 +84,7 @@ def test_analyze_reads_measured_formats(outer_result, tmp_path, kind):
     else:
         path = tmp_path / "m.wav"
         wavfile.write(path, int(fs), (x / np.abs(x).max() * 30000).astype(np.int16))
-        args = ["--noise-floor", "1e-4", "--unit", "full scale"]
+        args = ["--noise-floor", "1e-4", "--unit", "V"]
     done = bench("analyze", str(path), "--bearing", "paper", "--speed-hz", "10", *args,
                  "--report", str(tmp_path / "r.pdf"), "--json")
     assert done.returncode == 0, done.stderr

@@ -6,6 +6,7 @@ per bearing.  Diameters quoted in inches by their data sets are converted exactl
 so that the fault orders match the published ones.
 """
 
+import math
 from dataclasses import dataclass
 
 INCH = 0.0254
@@ -51,3 +52,41 @@ def lookup_bearing(designation: str) -> CatalogBearing:
     except KeyError:
         known = ", ".join(BEARING_CATALOG)
         raise KeyError(f"unknown bearing designation {designation!r}; known: {known}") from None
+
+
+class GeometryError(ValueError):
+    """An impossible bearing geometry; ``field`` names the parameter at fault."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = field
+
+
+def custom_bearing(n_balls: int, ball_diameter: float, pitch_diameter: float,
+                   contact_angle_deg: float = 0.0) -> CatalogBearing:
+    """A bearing given by its geometry instead of a designation (diameters in m, the contact
+    angle in degrees), checked as a scenario's bearing is: 3 to 64 balls, 0 < D_b < D_p, the balls
+    fitting on the pitch circle, 0 <= alpha < 90.
+
+    Raises
+    ------
+    GeometryError
+        Naming the field: ``n_balls``, ``ball_diameter``, ``pitch_diameter`` or ``contact_angle_deg``.
+    """
+    if isinstance(n_balls, bool) or int(n_balls) != n_balls or not 3 <= n_balls <= 64:
+        raise GeometryError("n_balls", f"{n_balls} balls: a bearing has 3 to 64")
+    for field, value in (("ball_diameter", ball_diameter), ("pitch_diameter", pitch_diameter)):
+        if not (math.isfinite(value) and value > 0):
+            raise GeometryError(field, f"{field.replace('_', ' ')} {value:g} m must be positive")
+    if ball_diameter >= pitch_diameter:
+        raise GeometryError("ball_diameter", f"ball diameter {ball_diameter:g} m must be smaller than the pitch "
+                                             f"diameter {pitch_diameter:g} m")
+    if n_balls * ball_diameter >= math.pi * pitch_diameter:
+        raise GeometryError("n_balls", f"{n_balls} balls of {ball_diameter:g} m do not fit on a pitch circle of "
+                                       f"{pitch_diameter:g} m")
+    if not (math.isfinite(contact_angle_deg) and 0 <= contact_angle_deg < 90):
+        raise GeometryError("contact_angle_deg", f"contact angle {contact_angle_deg:g} degrees: from 0 to below 90")
+    description = (f"{int(n_balls)} balls of {ball_diameter * 1e3:g} mm on a {pitch_diameter * 1e3:g} mm pitch "
+                   f"circle, contact angle {contact_angle_deg:g} deg")
+    return CatalogBearing("custom", description, int(n_balls), float(ball_diameter), float(pitch_diameter),
+                          float(contact_angle_deg))
