@@ -15,12 +15,14 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # what the names are, for readers and type checkers
     from app.engine.errors import SimulationCancelled, SimulationDiverged, SimulationError, UnsupportedScenario
     from app.engine.frequencies import FaultFrequencies, fault_frequencies
-    from app.engine.simulate import ENGINE_VERSION, SimulationResult, simulate
+    from app.engine.simulate import SimulationResult, simulate
+    from app.engine.version import ENGINE_VERSION
 
 _SOURCES = {
     "app.engine.errors": ("SimulationCancelled", "SimulationDiverged", "SimulationError", "UnsupportedScenario"),
     "app.engine.frequencies": ("FaultFrequencies", "fault_frequencies"),
-    "app.engine.simulate": ("ENGINE_VERSION", "SimulationResult", "simulate"),
+    "app.engine.simulate": ("SimulationResult", "simulate"),
+    "app.engine.version": ("ENGINE_VERSION",),
 }
 _LAZY = {name: module for module, names in _SOURCES.items() for name in names}
 

@@ -30,10 +30,8 @@ from app.engine.splitting import exponential_operators, linear_part
 from app.engine.stepping import BearingModes, plan_steps, rk4_stable_step
 from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import Scenario, load_scenario
+from app.engine.version import ENGINE_VERSION  # bumped whenever a change alters simulated numbers
 from app.signals import write_npz
-
-# Bump whenever a change alters simulated numbers: results are cached and compared by it.
-ENGINE_VERSION = "0.7.0"
 
 CHUNK_STEPS = 16384
 
