@@ -108,14 +108,20 @@ class BenchClient:
         """Queue a sweep (a dict as ``examples/sweeps/*.json``); returns its Sweep."""
         return Sweep(self, self.request("POST", "/v1/sweeps", json=request).json())
 
-    def analyze(self, path: str | Path, *, bearing: str, **parameters) -> Job:
-        """Queue the analysis of a measured CSV, NPZ or WAV file (``parameters`` as the query of
-        ``POST /v1/analyses``: speed_hz, sample_rate, channel, ...); returns its Job."""
+    def analyze(self, path: str | Path, *, bearing: str | None = None, format: str | None = None,
+                **parameters) -> Job:
+        """Queue the analysis of a measured file: MAT, delimited text (CSV, TSV, TXT, DAT), NPZ or
+        WAV, ``format`` by default its suffix.  The bearing is ``bearing`` (a designation) or its
+        geometry (``n_balls=``, ``ball_diameter=``, ``pitch_diameter=``, ``contact_angle_deg=``);
+        ``parameters`` as the query of ``POST /v1/analyses``: speed_hz, sample_rate, channel, unit,
+        ...  Returns its Job."""
         path = Path(path)
-        fmt = path.suffix.lower().lstrip(".")
-        media = {"csv": "text/csv", "wav": "audio/wav"}.get(fmt, "application/octet-stream")
-        return Job(self, self.request("POST", "/v1/analyses", params={"format": fmt, "bearing": bearing, **parameters},
-                                      content=path.read_bytes(), headers={"content-type": media}).json())
+        fmt = format or path.suffix.lower().lstrip(".")
+        media = {"csv": "text/csv", "tsv": "text/tab-separated-values", "wav": "audio/wav",
+                 "mat": "application/x-matlab-data"}.get(fmt, "application/octet-stream")
+        query = {"format": fmt, **({"bearing": bearing} if bearing is not None else {}), **parameters}
+        return Job(self, self.request("POST", "/v1/analyses", params=query, content=path.read_bytes(),
+                                      headers={"content-type": media}).json())
 
 
 class _Resource:

@@ -3,9 +3,14 @@ a simulation; a malformed upload is refused at once."""
 
 import io
 
+import json
+import lzma
+from pathlib import Path
+
 import httpx
 import numpy as np
 import pytest
+import scipy.io
 from scipy.io import wavfile
 
 from app.engine import simulate
@@ -68,7 +73,68 @@ def test_wav_and_npz_uploads_are_read(base, measurement):
             assert label == "inner race", fmt
 
 
+def mat_bytes(variables: dict) -> bytes:
+    buffer = io.BytesIO()
+    scipy.io.savemat(buffer, variables)
+    return buffer.getvalue()
+
+
+PAPER = {"n_balls": 9, "ball_diameter": 0.00794, "pitch_diameter": 0.03932}  # the paper's bearing by its geometry
+MEASURED_FILES = Path(__file__).resolve().parent.parent.parent / "shared" / "measured"
+
+
+def test_a_mat_upload_with_a_bearing_by_its_geometry_and_the_speed_of_the_file(base, measurement):
+    t, x = measurement
+    struct_layout = mat_bytes({"bearing": {"gs": x, "sr": 20000.0, "rate": 10.0, "load": 0.0}})
+    text = "\n".join(f"{a:.6f}\t{b:.9g}" for a, b in zip(t, x)).encode()  # tab-separated, no header
+    with httpx.Client(base_url=base, timeout=60) as c:
+        for fmt, content, extra in (("mat", struct_layout, {}), ("tsv", text, {"speed_hz": 10, "channel": "1", "sample_rate": 20000})):
+            submitted = c.post("/v1/analyses", params={"format": fmt, **PAPER, "unit": "g", "report": False, **extra},
+                               content=content)
+            assert submitted.status_code == 202, submitted.text
+            job = submitted.json()
+            assert wait_for(c, job["id"])["status"] == "succeeded"
+            result = c.get(f"/v1/jobs/{job['id']}/result").json()
+            assert result["analysis"]["unit"] == "g" and result["analysis"]["diagnosis"]["label"] == "inner race"
+            assert result["characteristic_frequencies"]["bpfi"] == pytest.approx(54.087, rel=1e-3)
+            assert result["provenance"]["bearing"]["designation"] == "custom"
+            assert result["provenance"]["sample_rate"] == pytest.approx(20000)
+            if fmt == "mat":
+                assert result["provenance"]["channel"] == "bearing.gs"
+                assert result["provenance"]["speed_source"] == "the file's rate" and result["analysis"]["speed_hz"] == 10
+            else:
+                assert result["provenance"]["channel"] == "column 1" and result["provenance"]["speed_source"] is None
+
+
+def test_a_cwru_recording_is_analysed_with_its_drive_end_and_its_rpm(base):
+    entry = MEASURED_FILES / "manifest.json"
+    if not entry.is_file():
+        pytest.skip(f"the real recordings are not here ({MEASURED_FILES} is absent)")
+    record = next(e for e in json.loads(entry.read_text())["files"] if e["id"] == "cwru-130")
+    content = lzma.open(MEASURED_FILES / record["file"]).read()
+    with httpx.Client(base_url=base, timeout=60) as c:
+        submitted = c.post("/v1/analyses", params={"format": "mat", "bearing": "6205", "sample_rate": record["fs"],
+                                                  "unit": "g", "report": False},
+                           content=content, headers={"content-type": "application/x-matlab-data"})
+        assert submitted.status_code == 202, submitted.text
+        assert wait_for(c, submitted.json()["id"])["status"] == "succeeded"
+        result = c.get(f"/v1/jobs/{submitted.json()['id']}/result").json()
+    assert result["provenance"]["channel"] == record["channel"] and result["provenance"]["samples"] == record["n_samples"]
+    assert result["analysis"]["speed_hz"] == pytest.approx(record["speed_hz"], rel=1e-6)
+    assert result["provenance"]["speed_source"] == f"the file's {record['rpm_source']}"
+
+
 @pytest.mark.parametrize("params, content, field", [
+    ({"format": "mat", **PAPER, "bearing": "paper", "speed_hz": 10}, b"", "bearing"),  # both ways
+    ({"format": "mat", "speed_hz": 10}, b"", "bearing"),  # neither
+    ({"format": "mat", "n_balls": 9, "pitch_diameter": 0.04, "speed_hz": 10}, b"", "ball_diameter"),
+    ({"format": "mat", **PAPER, "ball_diameter": 0.05, "speed_hz": 10}, b"", "ball_diameter"),  # >= pitch
+    ({"format": "mat", **PAPER, "n_balls": 40, "speed_hz": 10}, b"", "n_balls"),  # do not fit
+    ({"format": "mat", "bearing": "paper", "unit": "furlong"}, b"", "unit"),
+    ({"format": "mat", "bearing": "paper", "speed_hz": 10, "sample_rate": 1000},
+     mat_bytes({"front": np.zeros(3000), "back": np.ones(3000)}), "channel"),  # which one?
+    ({"format": "mat", "bearing": "paper", "sample_rate": 1000}, mat_bytes({"x": np.zeros(3000)}), "speed_hz"),
+    ({"format": "mat", "bearing": "paper", "speed_hz": 10}, b"MATLAB 5.0 MAT-file, but nothing else", "body"),
     ({"format": "npz", "bearing": "paper", "speed_hz": 10}, b"not a zip file", "body"),
     ({"format": "csv", "bearing": "paper", "speed_hz": 10}, b"1\n2\n3\n", "body"),  # no time column, no rate
     ({"format": "csv", "bearing": "nope", "speed_hz": 10}, b"time,x\n0,1\n", "bearing"),

@@ -68,6 +68,30 @@ def test_a_zip_bomb_and_a_lying_header_are_refused_before_they_cost_memory(serve
     assert rss_mb(server["proc"].pid) - before < 50
 
 
+def test_mat_bombs_are_refused_before_they_cost_memory(server, tmp_path):
+    import zlib
+
+    from tests.test_readers import bomb, double, write_mat73
+
+    v5 = bomb(declared=10, actual=20_000_000)  # a variable of 10 values that inflates to 160 MB
+    write_mat73(tmp_path / "b.mat", lambda f: (
+        double(f, "x", np.zeros(64), compression="gzip", chunks=(1, 64)).id.write_direct_chunk(
+            (0, 0), zlib.compress(bytes(160_000_000))),  # a 512-byte chunk that inflates to 160 MB
+        double(f, "fs", 20000.0)))
+    v73 = (tmp_path / "b.mat").read_bytes()
+    assert len(v5) < 1_000_000 and len(v73) < 1_000_000
+    params = {"format": "mat", "bearing": "6205", "speed_hz": 30, "sample_rate": 20000}
+    before = rss_mb(server["proc"].pid)
+    with client(server, "alice") as c:
+        for upload, reason in ((v5, "decompresses to more than its declared size"),
+                               (v73, "has a chunk that decompresses beyond its size")):
+            refused = c.post("/v1/analyses", params=params, content=upload)
+            assert refused.status_code == 422 and refused.json()["errors"][0]["field"] == "body", refused.text
+            assert reason in refused.json()["detail"], refused.json()
+        assert c.get("/v1/jobs").json()["jobs"] == []
+    assert rss_mb(server["proc"].pid) - before < 50
+
+
 def test_a_body_over_the_limit_is_refused_as_it_arrives(server):
     def chunks():
         for _ in range(300):  # 300 MB, chunked: no Content-Length to refuse it by

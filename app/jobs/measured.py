@@ -10,11 +10,13 @@ from pathlib import Path
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.analysis.constants import DEFAULT_NOISE_FLOOR
+from app.analysis.units import DEFAULT_UNIT, normalise_unit
 
-FORMATS = ("csv", "npz", "wav")
+FORMATS = ("csv", "tsv", "txt", "dat", "npz", "wav", "mat")
+GEOMETRY = ("n_balls", "ball_diameter", "pitch_diameter", "contact_angle_deg")
 
 
 class AnalysisRequest(BaseModel):
@@ -22,22 +24,76 @@ class AnalysisRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    format: str = Field(pattern="^(csv|npz|wav)$", description="the upload's format")
-    bearing: str = Field(min_length=1, max_length=50, description="catalog designation, e.g. 6205")
-    speed_hz: float | None = Field(None, gt=0, description="shaft speed, Hz (default: the file's omega column)")
-    sample_rate: float | None = Field(None, gt=0, description="Hz (default: the file's time column or WAV rate)")
-    channel: str | None = Field(None, max_length=100, description="column name or index")
+    format: str = Field(pattern=f"^({'|'.join(FORMATS)})$",
+                        description="the upload's format: delimited text (csv, tsv, txt, dat: comma, semicolon, "
+                                    "tab or whitespace), npz, wav, or mat (MATLAB v5 or v7.3)")
+    bearing: str | None = Field(None, min_length=1, max_length=50,
+                                description="catalog designation, e.g. 6205; or give the bearing's geometry "
+                                            "(n_balls, ball_diameter, pitch_diameter, contact_angle_deg) instead")
+    n_balls: int | None = Field(None, ge=3, le=64, description="the bearing by its geometry: number of balls")
+    ball_diameter: float | None = Field(None, gt=0, le=10, description="ball diameter, m (with n_balls)")
+    pitch_diameter: float | None = Field(None, gt=0, le=10, description="pitch diameter, m (with n_balls)")
+    contact_angle_deg: float | None = Field(None, ge=0, lt=90, description="contact angle, degrees (with "
+                                            "n_balls; default 0)")
+    speed_hz: float | None = Field(None, gt=0, description="shaft speed, Hz (default: the file's omega column, "
+                                   "or the speed it stores, e.g. CWRU's X<nnn>RPM or a struct's rate)")
+    sample_rate: float | None = Field(None, gt=0, description="Hz (default: the file's time column, WAV rate or "
+                                      "MAT scalar sr/fs)")
+    channel: str | None = Field(None, max_length=100, description="column name or 0-based index; a MAT "
+                                "variable (X130_DE_time, or DE, FE, BA; a struct field such as bearing.gs)")
     band_low: float | None = Field(None, gt=0, description="demodulation band, Hz (with band_high)")
     band_high: float | None = Field(None, gt=0)
     full_band: bool = False
     prewhiten: bool | Literal["auto"] = Field("auto", description="cepstral pre-whitening: true, false, or auto "
                                               "(when discrete components dominate the spectrum)")
     noise_floor: float = Field(DEFAULT_NOISE_FLOOR, ge=0, description="sensor noise RMS in the signal's unit")
-    unit: str = Field("m/s^2", max_length=20)
+    unit: Literal["g", "m/s^2", "mm/s", "V"] = Field(DEFAULT_UNIT, description="the signal's unit, stated in the "
+                                                     "result and the report (m/s2 is taken as m/s^2)")
     name: str = Field("", max_length=200)
     report: bool = True
     compare_with: str | None = Field(None, pattern="^[0-9a-f]{32}$", description="a succeeded simulation job "
                                      "whose SES the report draws beside this one, in shaft orders")
+
+    @field_validator("unit", mode="before")
+    @classmethod
+    def _spelling(cls, value):
+        try:
+            return normalise_unit(value) if isinstance(value, str) else value
+        except ValueError:
+            return value  # the Literal refuses it, listing the choices
+
+    @model_validator(mode="after")
+    def _one_bearing(self) -> AnalysisRequest:
+        from app.scenario.catalog import GeometryError, custom_bearing
+        from app.scenario.models import invalid
+
+        given = [name for name in GEOMETRY if getattr(self, name) is not None]
+        if self.bearing is not None and given:
+            raise invalid("AnalysisRequest", [(("bearing",), self.bearing,
+                                               f"give bearing or the geometry ({', '.join(given)}), not both")])
+        if self.bearing is not None:
+            return self
+        if not given:
+            raise invalid("AnalysisRequest", [(("bearing",), None, "the bearing is needed: bearing (a catalog "
+                                               "designation) or its geometry n_balls, ball_diameter and "
+                                               "pitch_diameter (m), with contact_angle_deg (default 0)")])
+        missing = [name for name in GEOMETRY[:3] if getattr(self, name) is None]
+        if missing:
+            raise invalid("AnalysisRequest", [((name,), None, f"needed for a bearing by its geometry (with "
+                                               f"{', '.join(given)})") for name in missing])
+        try:
+            custom_bearing(self.n_balls, self.ball_diameter, self.pitch_diameter, self.contact_angle_deg or 0.0)
+        except GeometryError as exc:
+            raise invalid("AnalysisRequest", [((exc.field,), getattr(self, exc.field), str(exc))]) from None
+        return self
+
+    def bearing_entry(self):
+        """The catalog entry of ``bearing``, or the bearing of the geometry (KeyError: an unknown designation)."""
+        from app.scenario.catalog import custom_bearing, lookup_bearing
+
+        if self.bearing is not None:
+            return lookup_bearing(self.bearing)
+        return custom_bearing(self.n_balls, self.ball_diameter, self.pitch_diameter, self.contact_angle_deg or 0.0)
 
 
 def read_upload(content: bytes, request: AnalysisRequest, max_values: int | None):
@@ -52,21 +108,33 @@ def read_upload(content: bytes, request: AnalysisRequest, max_values: int | None
 
 
 def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | None, checkpoint=None):
-    """(signal, analysis, bearing entry); raises AnalysisError (bad file, too short) or KeyError
-    (bearing).  ``checkpoint`` as for :func:`app.analysis.analyze`."""
+    """(signal, analysis, bearing entry, where the speed came from or None); raises AnalysisError
+    (bad file, too short, no speed) or KeyError (bearing).  ``checkpoint`` as for
+    :func:`app.analysis.analyze`."""
     from app.analysis import analyze
-    from app.scenario import lookup_bearing
 
-    entry = lookup_bearing(request.bearing)
+    entry = request.bearing_entry()
     signal = read_upload(content, request, max_values)
     band = None if request.full_band else ((request.band_low, request.band_high)
                                           if request.band_low and request.band_high else "kurtogram")
-    omega = signal.omega if request.speed_hz is None else None
+    speed_hz, omega, source = speed_of(request, signal)
     analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
                        pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
-                       speed_hz=request.speed_hz, omega=omega, band=band, prewhitening=request.prewhiten,
+                       speed_hz=speed_hz, omega=omega, band=band, prewhitening=request.prewhiten,
                        noise_floor=request.noise_floor, checkpoint=checkpoint)
-    return signal, analysis, entry
+    return signal, analysis, entry, source
+
+
+def speed_of(request: AnalysisRequest, signal) -> tuple[float | None, object, str | None]:
+    """(speed_hz, omega, source): the request's speed, else the file's omega column, else the speed
+    the file stores (CWRU's X<nnn>RPM, a struct's rate); all None where there is none."""
+    if request.speed_hz is not None:
+        return request.speed_hz, None, None
+    if signal.omega is not None:
+        return None, signal.omega, "the omega column"
+    if signal.speed_hz is not None:
+        return signal.speed_hz, None, f"the file's {signal.speed_source}"
+    return None, None, None
 
 
 def request_json(request: AnalysisRequest) -> str:

@@ -7,6 +7,10 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
+# The readers (and the analysis they raise from) load with the API, not on the first upload: what
+# they cost in memory is the server's from its start, not a jump on some request.
+from app.analysis.analyze import AnalysisError
+from app.analysis.readers import ChannelError
 from app.api.deps import Caller, Factory, admit, content_type, get_caller, get_factory, read_body
 from app.api.problems import Problem, documented
 from app.api.schemas import JobView
@@ -16,15 +20,19 @@ from app.jobs.measured import AnalysisRequest, read_upload, stored_reference
 
 # What a measured file may be sent as (or untyped); a browser's cross-site form (text/plain, form types)
 # is refused.
-UPLOAD_TYPES = ("application/octet-stream", "text/csv", "audio/wav", "audio/x-wav", "audio/wave", "application/zip")
+UPLOAD_TYPES = ("application/octet-stream", "text/csv", "text/tab-separated-values", "audio/wav", "audio/x-wav",
+                "audio/wave", "application/zip", "application/x-matlab-data", "application/x-hdf5")
 router = APIRouter(prefix="/v1/analyses", tags=["analyses"], responses=documented(401, 503))
 
 
 @router.post("", status_code=202, response_model=JobView,
-             summary="Upload a measured signal (CSV, NPZ or WAV as the body) for the analysis and report of a simulation",
+             summary="Upload a measured signal (MAT, delimited text, NPZ or WAV as the body) for the analysis "
+                     "and report of a simulation",
              openapi_extra={"requestBody": {"required": True, "content": {
                  "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
-                 "text/csv": {"schema": {"type": "string"}}}}},
+                 "application/x-matlab-data": {"schema": {"type": "string", "format": "binary"}},
+                 "text/csv": {"schema": {"type": "string"}},
+                 "text/tab-separated-values": {"schema": {"type": "string"}}}}},
              responses=documented(413, 415, 422, 429))
 async def submit_analysis(request: Request, response: Response, params: Annotated[AnalysisRequest, Query()],
                           factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
@@ -32,11 +40,8 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
     if content_type(request) not in UPLOAD_TYPES + ("",):  # untyped is taken as octet-stream
         raise Problem(415, f"the upload must be one of {', '.join(UPLOAD_TYPES)}, not {content_type(request)}")
     content = await read_body(request, settings.max_upload_bytes)
-    from app.analysis import AnalysisError
-    from app.scenario import lookup_bearing
-
     try:
-        lookup_bearing(params.bearing)
+        params.bearing_entry()
     except KeyError as exc:
         raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
     await run_in_threadpool(admit, factory, caller, settings, 1)
@@ -46,10 +51,13 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
     try:
         # What the worker would refuse is refused now: a malformed file, a signal without a speed.
         signal = await run_in_threadpool(read_upload, content, params, settings.max_upload_values)
+    except ChannelError as exc:  # an unknown channel, or several signals and none named: the file's listed
+        raise Problem(422, f"channel: {exc}", [{"field": "channel", "message": str(exc)}]) from None
     except AnalysisError as exc:
         raise Problem(422, f"body: {exc}", [{"field": "body", "message": str(exc)}]) from None
-    if params.speed_hz is None and signal.omega is None:
-        message = "the shaft speed is needed: give speed_hz, or upload a file with an omega column"
+    if params.speed_hz is None and signal.omega is None and signal.speed_hz is None:
+        message = ("the shaft speed is needed: give speed_hz, or upload a file that holds it (an omega column, "
+                   "a speed or rpm scalar such as CWRU's X<nnn>RPM)")
         raise Problem(422, f"speed_hz: {message}", [{"field": "speed_hz", "message": message}])
     job = await run_in_threadpool(queue.submit_analysis, factory, content, params, owner_id=caller.id,
                                   team=caller.team, max_attempts=settings.max_attempts)

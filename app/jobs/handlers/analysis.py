@@ -39,17 +39,22 @@ def run_analysis(content: bytes, request: AnalysisRequest, reference=None, check
     from app.reports import ReportInput
 
     checkpoint(0.05)
-    signal, analysis, entry = analyse_upload(content, request, max_values, checkpoint)
+    signal, analysis, entry, speed_source = analyse_upload(content, request, max_values, checkpoint)
     checkpoint(0.5)
     time = np.arange(signal.x.size) / signal.fs
     summary = {"provenance": {"kind": "measured", "request": request.model_dump(), "samples": int(signal.x.size),
-                              "sample_rate": signal.fs, "channel": signal.channel},
+                              "sample_rate": signal.fs, "channel": signal.channel, "speed_source": speed_source,
+                              "bearing": {"designation": entry.designation, "n_balls": entry.n_balls,
+                                          "ball_diameter": entry.ball_diameter,
+                                          "pitch_diameter": entry.pitch_diameter,
+                                          "contact_angle_deg": entry.contact_angle_deg}},
                "characteristic_frequencies": analysis.frequencies.as_dict(),
-               "analysis": {"channel": signal.channel, **analysis.summary()}}
+               "analysis": {"channel": signal.channel, **analysis.summary(), "unit": request.unit}}
     artefacts = []
     if request.report:
-        details = {"bearing": f"{entry.designation} ({entry.description})",
-                   "speed": f"{analysis.speed_hz:.3f} Hz", "samples": f"{signal.x.size} at {signal.fs:g} Hz"}
+        speed = f"{analysis.speed_hz:.3f} Hz" + (f" (from {speed_source})" if speed_source else "")
+        details = {"bearing": f"{entry.designation} ({entry.description})", "unit": request.unit,
+                   "speed": speed, "samples": f"{signal.x.size} at {signal.fs:g} Hz"}
         compared = None
         if reference is not None:
             stored, reference_summary, label = reference
