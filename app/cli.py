@@ -17,7 +17,6 @@ import tempfile
 import threading
 from pathlib import Path
 
-from app.analysis.constants import DEFAULT_NOISE_FLOOR
 from app.analysis.units import DEFAULT_UNIT, UNITS, normalise_unit
 
 EXIT_FAILED, EXIT_BAD_INPUT = 1, 2
@@ -198,7 +197,6 @@ def cmd_analyze(args: argparse.Namespace) -> None:
 
     from app.analysis import AnalysisError, analyze
     from app.analysis.readers import ChannelError, read_signal
-    from app.reports import ReportInput
 
     entry = _bearing_of(args)
     band = "kurtogram"
@@ -224,8 +222,8 @@ def cmd_analyze(args: argparse.Namespace) -> None:
     try:
         analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
                            pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
-                           speed_hz=speed_hz, omega=omega, band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"),
-                           noise_floor=args.noise_floor)
+                           speed_hz=speed_hz, omega=omega, band=band,
+                           prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"))
     except AnalysisError as exc:
         raise CliError(str(exc)) from None
     speed = f"{analysis.speed_hz:.3f} Hz" + (f" (from {source})" if source else "")
@@ -235,6 +233,10 @@ def cmd_analyze(args: argparse.Namespace) -> None:
         d = analysis.diagnosis
         print(f"{Path(args.signal).name} [{signal.channel}] in {args.unit}, {signal.fs:g} Hz, {entry.designation} at "
               f"{speed}: {d.label} (confidence {d.confidence:.2f}): {d.reason}")
+    if not (args.report or args.figures):
+        return
+    from app.reports import ReportInput  # matplotlib: half a second of imports, for a report only
+
     report = ReportInput(
         title=f"Measured signal: {Path(args.signal).name}", time=np.arange(signal.x.size) / signal.fs,
         signal=signal.x, channel=signal.channel, unit=args.unit, analysis=analysis, omega=omega,
@@ -581,10 +583,7 @@ def build_parser() -> argparse.ArgumentParser:
     band.add_argument("--band", type=float, nargs=2, metavar=("LOW", "HIGH"), help="demodulation band, Hz")
     band.add_argument("--full-band", action="store_true", help="demodulate the whole band (no kurtogram)")
     p.add_argument("--prewhiten", nargs="?", choices=("auto", "on", "off"), default="auto", const="on",
-                   help="cepstral pre-whitening first: on, off, or auto (default: when discrete components "
-                        "dominate the spectrum)")
-    p.add_argument("--noise-floor", type=float, default=DEFAULT_NOISE_FLOOR,
-                   help=f"sensor noise RMS in the signal's unit (default {DEFAULT_NOISE_FLOOR:g}, about 1 mg in m/s^2)")
+                   help="cepstral pre-whitening first: on, off, or auto (default, the same as on)")
     p.add_argument("--unit", type=_unit, choices=UNITS, default=DEFAULT_UNIT,
                    help=f"unit of the signal, stated in the output and the report (default {DEFAULT_UNIT}; "
                         f"m/s2 is m/s^2)")

@@ -32,15 +32,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.analysis import analyze, fast_kurtogram, prewhiten, squared_envelope_spectrum  # noqa: E402
-from app.analysis.faults import Calibration  # noqa: E402
+from app.analysis.constants import SIMULATED_SENSOR_NOISE  # noqa: E402
 from app.engine import fault_frequencies, simulate  # noqa: E402
 from app.scenario import lookup_bearing  # noqa: E402
+from benchmarks.calibration import FAMILY_LABEL, fit, rediagnose  # noqa: E402
 
 CLASSES = ("outer race", "inner race", "ball", "healthy")
 LOCATION = {"outer race": "outer", "inner race": "inner", "ball": "ball"}
 SNRS = (None, 20.0, 10.0, 0.0, -5.0)
 BEARINGS = ("paper", "6205", "6203", "uer204", "mfpt")
-FAMILY_LABEL = {"BPFO": "outer race", "BPFI": "inner race", "2xBSF": "ball"}
 FS = 20000.0
 DURATION = 2.0
 
@@ -99,49 +99,14 @@ def evaluate(case: dict) -> dict:
     x = signal_of(case)
     b = lookup_bearing(case["designation"])
     started = time.perf_counter()
+    # The engine's signal is noise-free: the sensor's noise is added as for every simulation's analysis.
     a = analyze(x, FS, n_balls=b.n_balls, ball_diameter=b.ball_diameter, pitch_diameter=b.pitch_diameter,
-                contact_angle_deg=b.contact_angle_deg, speed_hz=case["speed"])
+                contact_angle_deg=b.contact_angle_deg, speed_hz=case["speed"], sensor_noise=SIMULATED_SENSOR_NOISE)
     seconds = time.perf_counter() - started
-    features = {f.name: (f.score, f.strength) for f in a.families if f.name in FAMILY_LABEL}
+    features = {f.name: f.score for f in a.families if f.name in FAMILY_LABEL}
     return {**{k: v for k, v in case.items() if k != "scenario"}, "ours": a.diagnosis.label,
             "confidence": a.diagnosis.confidence, "reason": a.diagnosis.reason, "peer": peer(x, case),
-            "features": features, "seconds": seconds}
-
-
-PRIOR_SCALE = 30.0  # a Gaussian prior on the weights: separable classes would drive them to infinity
-
-
-def fit(records: list[dict]) -> Calibration:
-    """The calibration of maximum a-posteriori likelihood on ``records`` (their families' score and
-    strength), the weights under a Gaussian prior of PRIOR_SCALE."""
-    from scipy.optimize import minimize
-
-    names = list(FAMILY_LABEL)
-    score = np.array([[r["features"][n][0] for n in names] for r in records])
-    strength = np.array([[r["features"][n][1] for n in names] for r in records])
-    truth = np.array([(names + ["healthy"]).index(next((n for n in names if FAMILY_LABEL[n] == r["label"]),
-                                                       "healthy")) for r in records])
-
-    def nll(p):
-        logits = np.column_stack([p[0] * score + p[1] * strength, np.full(len(records), p[2])])
-        logits -= logits.max(axis=1, keepdims=True)
-        likelihood = np.sum(logits[np.arange(len(records)), truth] - np.log(np.exp(logits).sum(axis=1)))
-        return -likelihood + np.sum(np.square(p)) / (2 * PRIOR_SCALE**2)
-
-    best = minimize(nll, x0=[8.0, 8.0, 4.0], method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-4})
-    return Calibration(*(round(float(v), 2) for v in best.x))
-
-
-def rediagnose(records: list[dict], calibration: Calibration) -> None:
-    """Our answer and confidence again from the recorded features, under ``calibration``."""
-    for r in records:
-        logits = {FAMILY_LABEL[n]: calibration.score_weight * s + calibration.strength_weight * g
-                  for n, (s, g) in r["features"].items()}
-        logits["healthy"] = calibration.healthy_logit
-        top = max(logits.values())
-        weights = {k: np.exp(v - top) for k, v in logits.items()}
-        r["ours"] = max(weights, key=weights.get)
-        r["confidence"] = float(weights[r["ours"]] / sum(weights.values()))
+            "features": features, "impulsiveness": a.impulsiveness, "seconds": seconds}
 
 
 def cases(per_cell: int, seed: int) -> list[dict]:
@@ -233,9 +198,9 @@ def main() -> None:
     parser.add_argument("--processes", type=int, default=2)
     parser.add_argument("--json", type=Path)
     parser.add_argument("--figure", type=Path)
-    parser.add_argument("--fit", action="store_true", help="fit the calibration on this set, print it, and "
-                        "score the set with it (for app.analysis.faults.CALIBRATION: fit on one seed, "
-                        "evaluate on another)")
+    parser.add_argument("--fit", action="store_true", help="fit the calibration on this set alone, print it, "
+                        "and score the set with it (the shipped one is fitted on real and simulated signals "
+                        "together: benchmarks/real_recordings.py --calibrate)")
     args = parser.parse_args()
     todo = cases(args.per_cell, args.seed)
     started = time.perf_counter()

@@ -84,7 +84,7 @@ def test_analyze_reads_measured_formats(outer_result, tmp_path, kind):
     else:
         path = tmp_path / "m.wav"
         wavfile.write(path, int(fs), (x / np.abs(x).max() * 30000).astype(np.int16))
-        args = ["--noise-floor", "1e-4", "--unit", "V"]
+        args = ["--unit", "V"]  # scaled to +-1: the diagnosis does not depend on the unit
     done = bench("analyze", str(path), "--bearing", "paper", "--speed-hz", "10", *args,
                  "--report", str(tmp_path / "r.pdf"), "--json")
     assert done.returncode == 0, done.stderr
@@ -121,12 +121,12 @@ def test_bad_signals_give_one_line_and_no_file(tmp_path, content, args, message)
 def test_the_report_states_the_search_the_analysis_used(outer_result, tmp_path):
     from app.analysis import analyze_result
 
-    analysis = analyze_result(outer_result, "acc_sensor", tolerance=0.03, threshold_db=8.0)
+    analysis = analyze_result(outer_result, "acc_sensor", tolerance=0.03, threshold=4.0)
     pdf = tmp_path / "custom.pdf"
     write_pdf(report_for_simulation(outer_result, "acc_sensor", analysis=analysis), pdf)
     text = subprocess.run(["pdftotext", "-l", "1", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
-    assert "line search ±3 %, a line detected 8 dB" in " ".join(text.split())
-    assert analysis.summary()["tolerance"] == 0.03 and analysis.summary()["threshold_db"] == 8.0
+    assert "line search ±3 %, a line detected at 4 sigma" in " ".join(text.split())
+    assert analysis.summary()["tolerance"] == 0.03 and analysis.summary()["threshold"] == 4.0
 
 
 def page_sizes(pdf) -> set[str]:

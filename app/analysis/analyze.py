@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.analysis.constants import DEFAULT_NOISE_FLOOR
-from app.analysis.envelope import bandpass, prewhiten, squared_envelope_spectrum
+from app.analysis.constants import SIMULATED_SENSOR_NOISE
+from app.analysis.envelope import averaged_spectrum, bandpass, prewhiten, squared_envelope
 from app.analysis.faults import (
-    CALIBRATION, DEFECT_FAMILIES, Calibration, Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families,
-    resolvable,
+    CALIBRATION, DEFECT_FAMILIES, DETECTION_SIGMA, Calibration, Diagnosis, FamilyResult, diagnose, evaluate_families,
+    fault_families, resolvable,
 )
 from app.analysis.kurtogram import Kurtogram, band_kurtosis, fast_kurtogram
 from app.analysis.metrics import SignalMetrics, signal_metrics
@@ -21,6 +21,12 @@ from app.engine.frequencies import FaultFrequencies, fault_frequencies
 # Above this relative spread of the speed the spectrum is taken against shaft orders.
 VARIABLE_SPEED = 0.01
 MIN_SAMPLES = 1024
+# The SES is averaged over segments whose bins are this share of the closest spacing it must
+# resolve (the FTF sidebands of a ball, the shaft's of an inner race): an eighth keeps them apart
+# and gathers a line blurred by slip into a bin or two.
+SES_RESOLUTION = 1 / 8
+FLOOR_WIDTH = 2.0  # a line's local floor is taken over +- this many shaft orders
+USABLE_FRACTION = 0.8  # of the Nyquist band: above it lies the anti-aliasing filter's roll-off
 
 
 class AnalysisError(ValueError):
@@ -39,6 +45,7 @@ class Analysis:
     band: tuple[float, float]
     band_source: str
     band_kurtosis: float
+    impulsiveness: float  # the largest spectral kurtosis of the kurtogram (or the band's): healthy's counter-evidence
     kurtogram: Kurtogram | None
     speed_hz: float
     speed_spread: float
@@ -50,10 +57,10 @@ class Analysis:
     diagnosis: Diagnosis
     metrics_raw: SignalMetrics
     metrics_band: SignalMetrics
-    prewhitened: bool  # by request or, with prewhitening "auto", because discrete components dominated
-    noise_floor: float
+    prewhitened: bool
+    sensor_noise: float | None  # RMS of the sensor noise added before the analysis (simulations only)
     tolerance: float  # relative half-width of the line search
-    threshold_db: float  # a line's ratio to the local median to count as detected
+    threshold: float  # the significance (sigma) a line needs to count as detected
 
     def family(self, name: str) -> FamilyResult:
         return next(f for f in self.families if f.name == name)
@@ -65,6 +72,7 @@ class Analysis:
             "band": list(self.band),
             "band_source": self.band_source,
             "band_kurtosis": self.band_kurtosis,
+            "impulsiveness": self.impulsiveness,
             "kurtogram": None if self.kurtogram is None else {
                 "level": self.kurtogram.level, "max_kurtosis": self.kurtogram.max_kurtosis},
             "speed_hz": self.speed_hz,
@@ -75,25 +83,10 @@ class Analysis:
             "diagnosis": self.diagnosis.as_dict(),
             "metrics": {"raw": self.metrics_raw.as_dict(), "band": self.metrics_band.as_dict()},
             "prewhitened": self.prewhitened,
-            "noise_floor": self.noise_floor,
+            "sensor_noise": self.sensor_noise,
             "tolerance": self.tolerance,
-            "threshold_db": self.threshold_db,
+            "threshold": self.threshold,
         }
-
-
-DISCRETE_SHARE = 0.5
-DISCRETE_PEAK = 100.0  # a bin this many times its block's median power is a discrete component
-
-
-def discrete_share(x: np.ndarray) -> float:
-    """The share of the signal's power in discrete spectral lines: bins above DISCRETE_PEAK times
-    the median power of their block (1/256 of the band), 0 to 1."""
-    power = np.abs(np.fft.rfft(x - np.mean(x))) ** 2
-    blocks = max(1, min(256, power.size // 64))
-    usable = power[: power.size // blocks * blocks].reshape(blocks, -1)
-    peaks = usable > DISCRETE_PEAK * np.median(usable, axis=1, keepdims=True)
-    total = usable.sum()
-    return float(usable[peaks].sum() / total) if total > 0 else 0.0
 
 
 def _check_signal(x, fs) -> np.ndarray:
@@ -109,34 +102,67 @@ def _check_signal(x, fs) -> np.ndarray:
     return x
 
 
+def _view(signal, fs, chosen, source, kurtogram, omega, spread, speed_hz, freqs, harmonics, tolerance,
+          threshold, duration):
+    """The SES of ``signal`` in one band and the families found in it."""
+    if omega is not None and spread > VARIABLE_SPEED:
+        domain, search = "order", freqs.orders()
+        resolution = SES_RESOLUTION * min(search.ftf, search.shaft)
+        spectrum_x, spectrum, segments = envelope_order_spectrum(signal, omega, fs, chosen, resolution=resolution)
+        length = duration * speed_hz  # revolutions
+    else:
+        domain, search = "frequency", freqs
+        resolution = SES_RESOLUTION * min(freqs.ftf, freqs.shaft)
+        spectrum_x, spectrum, segments = averaged_spectrum(squared_envelope(signal, fs, chosen), fs, resolution)
+        length = duration
+    # A family is searched where the record holds three of its periods (and of its sidebands'):
+    # the others are reported as unresolved, not as absent (docs/decisions.md).
+    specs = fault_families(search, harmonics)
+    families = evaluate_families(spectrum_x, spectrum, [s for s in specs if resolvable(s, length)], tolerance,
+                                 threshold, floor_width=FLOOR_WIDTH * search.shaft, shaft=search.shaft,
+                                 segments=segments)
+    found = {f.name: f for f in families}
+    families = [found.get(s.name) or FamilyResult(s.name, s.base, sideband_label=s.sideband_label, sideband=s.sideband,
+                                                  resolvable=False) for s in specs]
+    return {"band": chosen, "band_source": source, "kurtogram": kurtogram, "domain": domain, "frequencies": search,
+            "spectrum_x": spectrum_x, "spectrum": spectrum, "families": families}
+
+
+def _strongest(view: dict) -> float:
+    return max((f.score for f in view["families"] if f.name in DEFECT_FAMILIES and f.resolvable), default=0.0)
+
+
 def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pitch_diameter: float,
             contact_angle_deg: float = 0.0, speed_hz: float | None = None, omega: np.ndarray | None = None,
             band: str | tuple[float, float] | None = "kurtogram", prewhitening: bool | str = "auto",
-            harmonics: int = 5, tolerance: float = 0.02, threshold_db: float = 6.0,
-            noise_floor: float = DEFAULT_NOISE_FLOOR, calibration: Calibration = CALIBRATION,
+            harmonics: int = 5, tolerance: float = 0.01, threshold: float = DETECTION_SIGMA,
+            sensor_noise: float | None = None, calibration: Calibration = CALIBRATION,
             checkpoint: Callable[[], None] | None = None) -> Analysis:
     """Envelope analysis of a vibration signal of a rolling-element bearing.
 
+    The signal is pre-whitened (cepstral: discrete components removed, resonances equalised),
+    band-passed, demodulated, and its squared envelope spectrum averaged over segments; every
+    fault family's lines are judged by how far they stand out of the spectrum's own scatter.  No
+    step depends on the signal's unit: the signal times any factor gives the same diagnosis.
+
     Parameters
     ----------
-    x : signal (any unit; accelerations in m/s^2 from the engine)
+    x : (n,) signal (any unit; accelerations in m/s^2 from the engine)
     fs : sample rate, Hz
     n_balls, ball_diameter, pitch_diameter, contact_angle_deg : bearing geometry (m, degrees)
     speed_hz : constant shaft speed, Hz; or
-    omega : shaft speed at every sample, rad/s (a varying speed switches to shaft orders)
-    band : ``"kurtogram"`` (the band of largest spectral kurtosis), ``(low, high)`` Hz, or
-        ``None``/``"full"`` for the whole band
-    prewhitening : cepstral pre-whitening (discrete/random separation) before the band-pass:
-        True, False, or ``"auto"``: when discrete components (gear mesh, shaft harmonics) carry
-        more than DISCRETE_SHARE of the power (:func:`discrete_share`), the signal is analysed
-        with and without it and the more confident diagnosis kept (measured on the evaluation
-        set: whitening unmasks some signals and costs others their resonance band)
-    harmonics, tolerance, threshold_db : family search, see :func:`evaluate_families`
-    noise_floor : RMS of the white noise of the sensor, units of ``x`` (default 0.01: about
-        1 mg, an industrial accelerometer, for signals in m/s^2).  Spectral kurtosis and SES
-        lines are judged against it as well as against the signal's own floor, and a line must
-        reach the noise's power in the band in the SES to count, so that a noise-free simulated
-        signal is judged as a real sensor would see it; 0 disables it.
+    omega : (n,) shaft speed at every sample, rad/s (a varying speed switches to shaft orders)
+    band : ``"kurtogram"`` (the band of largest spectral kurtosis, or the whole band where that
+        shows a fault family more clearly), ``(low, high)`` Hz, or ``None``/``"full"`` for the
+        whole usable band
+    prewhitening : cepstral pre-whitening before the band-pass: True, False, or ``"auto"``
+        (True: measured on real recordings, the envelope of a signal that is not whitened is
+        dominated by its discrete components; docs/validation.md)
+    harmonics, tolerance, threshold : family search, see :func:`evaluate_families`
+    sensor_noise : RMS of a sensor's white noise to add before the analysis, units of ``x``: for
+        a noise-free simulated signal, which a real sensor would never deliver (its flawless
+        periodicity would read as a defect's); ``None`` for a measurement, which has its own
+        noise.  The noise is seeded: the analysis stays reproducible.
     calibration : the diagnosis' logistic model (:class:`~app.analysis.faults.Calibration`)
     checkpoint : called between the stages (and the kurtogram's levels); a job's stop check,
         which may raise to end the analysis
@@ -170,83 +196,58 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         raise AnalysisError(f"the record ({duration:.3g} s) is shorter than three periods of every defect "
                             f"family (BPFO {freqs.bpfo:.3g} Hz, BPFI with its {freqs.shaft:.3g} Hz sidebands, "
                             f"2xBSF with its {freqs.ftf:.3g} Hz sidebands)")
-
-    check = checkpoint or (lambda: None)
-    # Whitened, then scaled back to the signal's RMS: the sensor noise floor stays in its unit.
-    if prewhitening == "auto":
-        if discrete_share(x) <= DISCRETE_SHARE:
-            prewhitening = False
-        else:
-            views = [analyze(x, fs, n_balls=n_balls, ball_diameter=ball_diameter, pitch_diameter=pitch_diameter,
-                             contact_angle_deg=contact_angle_deg, speed_hz=None if omega is not None else speed_hz,
-                             omega=omega, band=band, prewhitening=choice, harmonics=harmonics, tolerance=tolerance,
-                             threshold_db=threshold_db, noise_floor=noise_floor, calibration=calibration,
-                             checkpoint=checkpoint) for choice in (False, True)]
-            return max(views, key=lambda view: view.diagnosis.confidence)
-    signal = x
-    if prewhitening:  # whitened, then scaled back to the signal's RMS: the noise floor keeps its unit
-        white = prewhiten(x)
-        signal = white * (np.std(x) / np.std(white))
-    check()
-    kurtogram = None
-    if band == "kurtogram":
-        # The envelope must hold the highest line searched (and its sidebands) twice over.
-        highest = harmonics * max(freqs.bpfi + freqs.shaft, freqs.edf + freqs.ftf, freqs.bpfo)
-        peak_speed = float(np.max(omega)) / (2 * np.pi) if omega is not None else speed_hz
-        kurtogram = fast_kurtogram(signal, fs, noise_floor=noise_floor,
-                                   min_bandwidth=2 * highest * peak_speed / speed_hz, checkpoint=check)
-        chosen, source = kurtogram.band, "kurtogram"
-    elif band is None or band == "full":
-        chosen, source = (0.0, fs / 2), "full"
-    else:
-        chosen, source = (float(band[0]), float(band[1])), "manual"
+    if band not in ("kurtogram", "full", None):
+        chosen = (float(band[0]), float(band[1]))
         if not 0 <= chosen[0] < chosen[1] <= fs / 2:
             raise AnalysisError(f"band {chosen[0]:g}-{chosen[1]:g} Hz does not fit in 0-{fs / 2:g} Hz")
 
+    check = checkpoint or (lambda: None)
+    measured = x if sensor_noise is None else x + np.random.default_rng(0).normal(0.0, sensor_noise, x.size)
+    whiten = prewhitening in (True, "auto")
+    signal = measured
+    if whiten:  # whitened, then scaled back to the signal's RMS: the SES keeps the signal's unit
+        white = prewhiten(measured)
+        signal = white * (np.std(measured) / np.std(white))
     check()
-    filtered = bandpass(signal, fs, chosen)
-    # The sensor's noise, as a seeded white signal through the same chain: its SES median is the
-    # lowest floor a line is judged against.
-    noise = np.random.default_rng(0).normal(0.0, noise_floor, x.size) if noise_floor > 0 else None
-    if omega is not None and spread > VARIABLE_SPEED:
-        domain = "order"
-        spectrum_x, spectrum = envelope_order_spectrum(signal, omega, fs, chosen)
-        noise_ses = None if noise is None else envelope_order_spectrum(noise, omega, fs, chosen)[1]
-        search = freqs.orders()
+    common = (omega, spread, speed_hz, freqs, harmonics, tolerance, threshold, duration)
+    if band == "kurtogram":
+        # The envelope must hold the first three harmonics searched (and their sidebands) twice over.
+        highest = min(harmonics, 3) * max(freqs.bpfi + freqs.shaft, freqs.edf + freqs.ftf, freqs.bpfo)
+        peak_speed = float(np.max(omega)) / (2 * np.pi) if omega is not None else speed_hz
+        kurtogram = fast_kurtogram(signal, fs, min_bandwidth=2 * highest * peak_speed / speed_hz, checkpoint=check)
+        check()
+        views = [_view(signal, fs, kurtogram.band, "kurtogram", kurtogram, *common),
+                 _view(signal, fs, (0.0, USABLE_FRACTION * fs / 2), "full", kurtogram, *common)]
+        view = max(views, key=_strongest)  # the first, the kurtogram's, on a tie
+    elif band is None or band == "full":
+        view = _view(signal, fs, (0.0, fs / 2), "full", None, *common)
     else:
-        domain = "frequency"
-        spectrum_x, spectrum = squared_envelope_spectrum(signal, fs, chosen)
-        noise_ses = None if noise is None else squared_envelope_spectrum(noise, fs, chosen)[1]
-        search = freqs
+        view = _view(signal, fs, chosen, "manual", None, *common)
     check()
-    floor = 0.0 if noise_ses is None else float(np.median(noise_ses[1:]))
-    band_noise_power = noise_floor**2 * (chosen[1] - chosen[0]) / (fs / 2)
-    # A family is searched where the record holds three of its periods (and of its sidebands'):
-    # the others are reported as unresolved, not as absent (docs/decisions.md).
-    specs = fault_families(search, harmonics)
-    length = duration * (speed_hz if domain == "order" else 1.0)  # in revolutions for orders
-    families = evaluate_families(spectrum_x, spectrum, [s for s in specs if resolvable(s, length)], tolerance,
-                                 threshold_db, floor, noise_power=band_noise_power)
-    found = {f.name: f for f in families}
-    families = [found.get(s.name) or FamilyResult(s.name, s.base, sideband_label=s.sideband_label, sideband=s.sideband,
-                                                  resolvable=False) for s in specs]
-    sk = kurtogram.max_kurtosis if kurtogram is not None else band_kurtosis(signal, fs, chosen, noise_floor)
+    chosen = view["band"]
+    filtered = bandpass(signal, fs, chosen)
+    sk = (view["kurtogram"].max_kurtosis if view["band_source"] == "kurtogram"
+          else band_kurtosis(signal, fs, chosen))
+    impulsiveness = view["kurtogram"].max_kurtosis if view["kurtogram"] is not None else sk
     return Analysis(
-        fs=fs, band=chosen, band_source=source, band_kurtosis=sk, kurtogram=kurtogram, speed_hz=speed_hz,
-        speed_spread=spread, domain=domain, frequencies=search, spectrum_x=spectrum_x,
-        spectrum=spectrum, families=families,
-        diagnosis=diagnose(families, calibration),
-        noise_floor=noise_floor, tolerance=tolerance, threshold_db=threshold_db,
-        metrics_raw=signal_metrics(x), metrics_band=signal_metrics(filtered), prewhitened=bool(prewhitening),
+        fs=fs, band=chosen, band_source=view["band_source"], band_kurtosis=sk, kurtogram=view["kurtogram"],
+        speed_hz=speed_hz, speed_spread=spread, domain=view["domain"], frequencies=view["frequencies"],
+        spectrum_x=view["spectrum_x"], spectrum=view["spectrum"], families=view["families"],
+        diagnosis=diagnose(view["families"], calibration, impulsiveness=impulsiveness),
+        impulsiveness=impulsiveness, sensor_noise=sensor_noise, tolerance=tolerance,
+        threshold=threshold, metrics_raw=signal_metrics(x), metrics_band=signal_metrics(filtered), prewhitened=whiten,
     )
 
 
 def analyze_result(result, channel: str = "acc_sensor", **options) -> Analysis:
-    """:func:`analyze` for a :class:`~app.engine.SimulationResult`: its bearing and its speed."""
+    """:func:`analyze` for a :class:`~app.engine.SimulationResult`: its bearing and its speed, and
+    the noise of an industrial accelerometer (``SIMULATED_SENSOR_NOISE``, m/s^2) on the engine's
+    noise-free signal unless ``sensor_noise`` says otherwise."""
     bearing = result.scenario["bearing"]
     omega = result.channels.get("omega")
     if omega is None:
         options.setdefault("speed_hz", result.scenario["operation"]["speed_hz"])
+    options.setdefault("sensor_noise", SIMULATED_SENSOR_NOISE)
     return analyze(result.channels[channel], result.sample_rate, n_balls=bearing["n_balls"],
                    ball_diameter=bearing["ball_diameter"], pitch_diameter=bearing["pitch_diameter"],
                    contact_angle_deg=bearing["contact_angle_deg"], omega=omega, **options)

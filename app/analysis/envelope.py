@@ -1,40 +1,86 @@
-"""Band-pass filtering, squared envelope and its spectrum (Randall & Antoni, MSSP 25, 2011)."""
+"""Band-pass filtering, squared envelope and its spectrum (Randall & Antoni, MSSP 25, 2011).
+
+Everything here works in the frequency domain with NumPy's FFT: the band-pass is the signal's
+spectrum restricted to the band (with short raised-cosine edges), and the analytic signal is the
+one-sided spectrum transformed back, as ``scipy.signal.hilbert`` computes it.  Importing
+``scipy.signal`` alone took a second of a ``bench analyze``.
+"""
 
 import numpy as np
-from scipy.signal import butter, hilbert, sosfiltfilt
+
+EDGE_FRACTION = 0.05  # each edge of a band-pass tapers over this share of the band's width
 
 
-def bandpass(x: np.ndarray, fs: float, band: tuple[float, float] | None, order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth band-pass of ``x`` (Hz band; ``None``: the mean removed only).
+def _band_mask(n: int, fs: float, band: tuple[float, float]) -> np.ndarray:
+    """Gain of the band-pass at the ``n // 2 + 1`` frequencies of an rfft of ``n`` samples."""
+    low, high = band
+    freqs = np.fft.rfftfreq(n, 1 / fs)
+    taper = max(EDGE_FRACTION * (high - low), 2 * fs / n)
+    gain = np.ones(freqs.size)
+    if low > 0:
+        rising = np.clip((freqs - (low - taper / 2)) / taper, 0.0, 1.0)
+        gain *= np.sin(0.5 * np.pi * rising) ** 2
+    if high < fs / 2:
+        falling = np.clip(((high + taper / 2) - freqs) / taper, 0.0, 1.0)
+        gain *= np.sin(0.5 * np.pi * falling) ** 2
+    gain[0] = 0.0  # the mean is never in the band
+    return gain
+
+
+def _check_band(fs: float, band: tuple[float, float]) -> tuple[float, float]:
+    low, high = float(band[0]), float(band[1])
+    if not 0 <= low < high <= fs / 2:
+        raise ValueError(f"band {low:g}-{high:g} Hz does not fit in 0-{fs / 2:g} Hz")
+    return low, high
+
+
+def bandpass(x: np.ndarray, fs: float, band: tuple[float, float] | None) -> np.ndarray:
+    """Zero-phase band-pass of ``x`` (Hz band; ``None``: the mean removed only).
 
     Parameters
     ----------
-    x : signal
+    x : (n,) signal
     fs : sample rate, Hz
-    band : (low, high) edges in Hz, 0 < low < high < fs/2; low = 0 gives a low-pass
-    order : filter order of each edge
+    band : (low, high) edges in Hz, 0 <= low < high <= fs/2; each edge is a raised cosine over
+        5 % of the band's width (the gain is 1/2 at the edge itself)
+
+    Returns
+    -------
+    (n,) the band-passed signal, units of ``x``
     """
     x = np.asarray(x, dtype=float)
     if band is None:
         return x - x.mean()
-    low, high = band
-    nyquist = fs / 2
-    if not 0 <= low < high <= nyquist:
-        raise ValueError(f"band {low:g}-{high:g} Hz does not fit in 0-{nyquist:g} Hz")
-    if low <= 0 and high >= nyquist:
+    low, high = _check_band(fs, band)
+    if low <= 0 and high >= fs / 2:
         return x - x.mean()
-    if low <= 0:
-        sos = butter(order, high, btype="lowpass", fs=fs, output="sos")
-    elif high >= nyquist:
-        sos = butter(order, low, btype="highpass", fs=fs, output="sos")
-    else:
-        sos = butter(order, (low, high), btype="bandpass", fs=fs, output="sos")
-    return sosfiltfilt(sos, x - x.mean())
+    return np.fft.irfft(np.fft.rfft(x) * _band_mask(x.size, fs, (low, high)), x.size)
 
 
-def squared_envelope(x: np.ndarray) -> np.ndarray:
-    """|analytic signal|^2 of ``x``: the squared envelope (units of x squared)."""
-    return np.abs(hilbert(x)) ** 2
+def analytic(x: np.ndarray, fs: float = 1.0, band: tuple[float, float] | None = None) -> np.ndarray:
+    """Analytic signal of ``x`` band-passed to ``band`` (``None``: the whole band, mean removed).
+
+    The same as ``scipy.signal.hilbert(bandpass(x, fs, band))``, in one pair of transforms.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    spectrum = np.fft.fft(x - x.mean())
+    one_sided = np.zeros(n)
+    one_sided[0] = 1.0
+    one_sided[1:(n + 1) // 2] = 2.0
+    if n % 2 == 0:
+        one_sided[n // 2] = 1.0
+    if band is not None:
+        low, high = _check_band(fs, band)
+        if low > 0 or high < fs / 2:
+            one_sided[: n // 2 + 1] *= _band_mask(n, fs, (low, high))
+    return np.fft.ifft(spectrum * one_sided)
+
+
+def squared_envelope(x: np.ndarray, fs: float = 1.0, band: tuple[float, float] | None = None) -> np.ndarray:
+    """|analytic signal|^2 of ``x`` band-passed to ``band``: the squared envelope (units of x squared)."""
+    c = analytic(x, fs, band)
+    return c.real**2 + c.imag**2
 
 
 def amplitude_spectrum(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
@@ -48,20 +94,56 @@ def amplitude_spectrum(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray
     return np.fft.rfftfreq(x.size, 1 / fs), spectrum
 
 
+def averaged_spectrum(y: np.ndarray, rate: float, resolution: float | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Welch-averaged amplitude spectrum of ``y``: Hann segments of ``1 / resolution`` (rounded up
+    to a power of two samples, at most the record), half overlapping.
+
+    Averaging trades resolution for a steady floor: a line blurred by slip over a few tenths of a
+    per cent (a ball fault's 2 x BSF, a real inner race's BPFI) stands out of an averaged spectrum
+    while it drowns in a periodogram's scatter.
+
+    Parameters
+    ----------
+    y : (n,) signal (a squared envelope)
+    rate : samples per unit of the spectrum's axis (Hz, or samples per revolution for orders)
+    resolution : bin spacing wanted, in that unit; ``None``: the whole record, one segment
+
+    Returns
+    -------
+    freqs : (m,) the bins
+    amplitude : (m,) RMS over the segments of the windowed amplitude spectrum (units of ``y``; a
+        sine of amplitude A shows as A)
+    segments : how many segments were averaged
+    """
+    y = np.asarray(y, dtype=float)
+    n = y.size if resolution is None else min(y.size, int(2 ** np.ceil(np.log2(rate / resolution))))
+    step = max(n // 2, 1)
+    segments = np.lib.stride_tricks.sliding_window_view(y, n)[::step]
+    window = np.hanning(n)
+    power = np.zeros(n // 2 + 1)
+    for segment in segments:  # one at a time: a stack of them would be the record twice over
+        spectrum = np.fft.rfft((segment - segment.mean()) * window)
+        power += spectrum.real**2 + spectrum.imag**2
+    amplitude = np.sqrt(power / len(segments)) * 2 / window.sum()
+    return np.fft.rfftfreq(n, 1 / rate), amplitude, len(segments)
+
+
 def squared_envelope_spectrum(x: np.ndarray, fs: float, band: tuple[float, float] | None = None
                               ) -> tuple[np.ndarray, np.ndarray]:
-    """Squared envelope spectrum (SES) of ``x`` band-passed to ``band``.
+    """Squared envelope spectrum (SES) of ``x`` band-passed to ``band``, the whole record at once.
 
     Returns (frequencies Hz, amplitude of the squared envelope's spectrum, units of x squared).
     """
-    return amplitude_spectrum(squared_envelope(bandpass(x, fs, band)), fs)
+    return amplitude_spectrum(squared_envelope(x, fs, band), fs)
 
 
 def prewhiten(x: np.ndarray) -> np.ndarray:
     """Cepstral pre-whitening: the spectrum set to unit magnitude, phase kept.
 
     Removes discrete components (shaft harmonics, gear mesh) and equalises the resonances, so that
-    impulsive content dominates (Sawalhi & Randall).
+    impulsive content dominates (Sawalhi & Randall; Borghesani et al., MSSP 36, 2013, on these
+    very CWRU records).
     """
     x = np.asarray(x, dtype=float)
     spectrum = np.fft.rfft(x - x.mean())

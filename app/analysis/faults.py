@@ -3,10 +3,10 @@
 A family is a base frequency with its harmonics and, where the physics puts them, sidebands:
 inner race BPFI +- shaft frequency (the defect turns through the load zone once per revolution),
 ball 2 x BSF +- FTF (the defective ball turns with the cage).  Each harmonic is searched within a
-relative tolerance that covers slip (1-2 % in real bearings) and judged by its height over the
-local median of the spectrum and over the sensor's noise; each spectral line is evidence for one
-family at most.  The diagnosis is a calibrated probability over outer race, inner race, ball and
-healthy.
+relative tolerance that covers slip and judged by how far it stands out of the local scatter of
+the spectrum (a ratio of the signal's own powers: nothing depends on its unit); each spectral
+line is evidence for one family at most.  The diagnosis is a calibrated probability over outer
+race, inner race, ball and healthy, or "undetermined" where no answer is probable enough.
 """
 
 from __future__ import annotations
@@ -35,8 +35,11 @@ class FamilySpec:
 class Line:
     """One searched line: harmonic ``order`` of a family, or its sideband ``offset`` (-1, +1).
 
-    ``ratio_db`` is its height over the local floor of the spectrum, ``snr_db`` its amplitude over
-    the sensor noise's power in the band (how a real sensor would see it), both in dB.
+    ``ratio_db`` is the power of the strongest bin of the search window over the local median
+    (dB).  ``significance`` is how unlikely noise is to reach it: the Gaussian-equivalent z of
+    the chance that the largest of the window's bins of a line-free averaged spectrum stands as
+    high over the local floor.  It is a ratio of powers of the signal, so the same for the signal
+    in g or in m/s^2.
     ``detected`` is the verdict after attribution: a spectral line explained better by another
     family's line (``shared_with``) is that family's evidence, not this one's.
     """
@@ -48,8 +51,14 @@ class Line:
     amplitude: float
     ratio_db: float
     detected: bool
-    snr_db: float = 0.0
+    significance: float = 0.0
     shared_with: str | None = None
+
+    @property
+    def evidence(self) -> float:
+        """ln(1 + significance) of a detected line, else 0: a clear line counts, a towering one
+        (a noise-free simulation's, a large spall's) not a hundred times as much."""
+        return math.log1p(self.significance) if self.detected and self.significance > 0 else 0.0
 
 
 def _line_weight(line: Line) -> float:
@@ -57,15 +66,14 @@ def _line_weight(line: Line) -> float:
     return 1.0 / np.sqrt(line.order) * (0.5 if line.offset else 1.0)
 
 
-# A line's height counts up to this (dB over the local floor): beyond it a line is simply clear,
-# and a noise-free spectrum's 80 dB lines must not outweigh a real one's 20 dB by a factor of four.
-HEIGHT_CAP_DB = 30.0
-# A line this far below the strongest defect line (dB, as the heights: 20 log10 of the SES) is
-# the spectrum's residue, not evidence: a noise-free outer-race spectrum has "BPFI" at -90 dB, an
-# inner-race one the load zone's ball passes at BPFO 34 dB below BPFI.
+# A line this far below the strongest defect line (dB of the SES amplitude) is the spectrum's
+# residue, not evidence: a noise-free outer-race spectrum has "BPFI" at -90 dB, an inner-race one
+# the load zone's ball passes at BPFO 34 dB below BPFI.
 RELATIVE_FLOOR_DB = 30.0
 COMB_ORDERS = 3  # sidebands of a modulation comb that claim their lines (searched: the first only)
-STRENGTH_CAP_DB = 60.0  # the sensor SNR of a family's strongest line counts up to this
+SHAFT_ORDERS = 1  # shaft-rate sidebands every family's comb may carry (a load zone, a run-out)
+DETECTION_SIGMA = 3.0  # a line is detected where noise would reach it as rarely as a 3-sigma excursion
+EFFECTIVE_SEGMENTS = 0.9  # independent averages per half-overlapping Hann segment (Welch, 1967)
 
 
 @dataclass
@@ -76,15 +84,18 @@ class FamilyResult:
     sideband_label: str = ""
     sideband: float = 0.0  # spacing of the modulation comb around each harmonic (0: none)
     resolvable: bool = True  # False: the record holds fewer than three periods; nothing was searched
+    shaft: float = 0.0  # the shaft's rate (same unit as base): its sidebands are part of the comb
 
     def comb_misfit(self, frequency: float) -> float:
-        """How well this family's modulation comb (k base + m sideband, |m| <= COMB_ORDERS, k up
-        to the harmonics searched) explains a line at ``frequency``: the relative distance.  An
-        inner race's SES holds BPFI +- several shaft orders, and those lines are its own,
-        whatever other family's harmonic they fall near."""
+        """How well this family's modulation comb (k base + m sideband, |m| <= COMB_ORDERS, and
+        +- SHAFT_ORDERS shaft orders around each, k up to the harmonics searched) explains a line
+        at ``frequency``: the relative distance.  An inner race's SES holds BPFI +- several shaft
+        orders, and those lines are its own, whatever other family's harmonic they fall near."""
         orders = COMB_ORDERS if self.sideband else 0
-        return min(abs(frequency - (k * self.base + m * self.sideband)) / frequency
-                   for k in range(1, len(self.harmonics) + 1) for m in range(-orders, orders + 1))
+        shafts = SHAFT_ORDERS if self.shaft and self.shaft != self.sideband else 0
+        return min(abs(frequency - (k * self.base + m * self.sideband + j * self.shaft)) / frequency
+                   for k in range(1, len(self.harmonics) + 1) for m in range(-orders, orders + 1)
+                   for j in range(-shafts, shafts + 1))
 
     @property
     def strongest(self) -> float:
@@ -104,41 +115,36 @@ class FamilyResult:
 
     @property
     def score(self) -> float:
-        """Evidence from the lines, 0 to 1: each detected line's height (capped at HEIGHT_CAP_DB)
-        weighted by :func:`_line_weight`, against what every searched line at the cap would give."""
-        full = sum(_line_weight(line) for line in self.lines)
-        got = sum(_line_weight(line) * min(line.ratio_db, HEIGHT_CAP_DB) / HEIGHT_CAP_DB
-                  for line in self.lines if line.detected)
+        """Evidence from the lines: each detected line's :attr:`Line.evidence` weighted by
+        :func:`_line_weight`, over the weight of the harmonics searched (sidebands add to it):
+        0 without a line, about 1.4 for every harmonic 3 deviations clear, 2.4 for 10."""
+        full = sum(_line_weight(line) for line in self.harmonics)
+        got = sum(_line_weight(line) * line.evidence for line in self.lines)
         return got / full if full else 0.0
-
-    @property
-    def strength(self) -> float:
-        """The sensor SNR of the strongest detected harmonic over STRENGTH_CAP_DB, 0 to 1: how far
-        above a real sensor's noise the family stands (a healthy bearing's varying compliance
-        is periodic at BPFO too, but tens of dB weaker than a defect's impacts)."""
-        detected = [line.snr_db for line in self.harmonics if line.detected]
-        return min(max(max(detected, default=0.0), 0.0), STRENGTH_CAP_DB) / STRENGTH_CAP_DB
 
     def as_dict(self) -> dict:
         return {"name": self.name, "base": self.base, "sideband": self.sideband_label,
                 "resolvable": self.resolvable, "detected_harmonics": self.n_detected,
-                "detected_sidebands": self.n_sidebands_detected, "score": self.score, "strength": self.strength,
+                "detected_sidebands": self.n_sidebands_detected, "score": self.score,
                 "lines": [asdict(line) for line in self.lines]}
 
 
 @dataclass(frozen=True)
 class Diagnosis:
-    """The verdict: ``label`` (outer race, inner race, ball or healthy), the family behind it, its
-    probability ``confidence`` and the probability of every answer (``probabilities``)."""
+    """The verdict: ``label`` (outer race, inner race, ball, healthy, or undetermined where the
+    evidence does not separate them), the family behind it, the probability of the most probable
+    answer (``confidence``), the answers still in question (``candidates``, most probable first)
+    and the probability of every answer (``probabilities``)."""
 
     label: str
     family: str | None
     confidence: float
     reason: str
     probabilities: dict = field(default_factory=dict)
+    candidates: tuple = ()
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "candidates": list(self.candidates)}
 
 
 def fault_families(freqs: FaultFrequencies, harmonics: int = 5) -> list[FamilySpec]:
@@ -160,59 +166,86 @@ def resolvable(spec: FamilySpec, length: float) -> bool:
     return slowest > 0 and length * slowest >= 3.0
 
 
-def _search(freqs, spectrum, target, tolerance, resolution, threshold_db, floor_level,
-            noise_power) -> tuple[float, float, float, float, bool]:
-    half_width = max(tolerance * target, 1.5 * resolution)
-    inside = (freqs >= target - half_width) & (freqs <= target + half_width)
-    if not inside.any():
+def _significance(relative: float, dof: float, bins: int) -> float:
+    """The Gaussian-equivalent significance of the largest of ``bins`` averaged-spectrum bins
+    standing ``relative`` times the local mean power, where a bin of noise is a mean of ``dof``
+    exponential powers (Gamma-distributed): z with P(N(0,1) > z) = P(the largest of the bins of
+    noise reaches it)."""
+    from scipy.special import erfcinv, gammaincc
+
+    tail = float(gammaincc(dof, dof * relative))
+    chance = min(1.0, max(-math.expm1(bins * math.log1p(-min(tail, 1 - 1e-16))), 1e-300))
+    return float(math.sqrt(2.0) * erfcinv(2.0 * chance)) if chance < 0.5 else 0.0
+
+
+def _search(freqs, power, target, tolerance, resolution, floor_width, threshold, dof
+            ) -> tuple[float, float, float, float, bool]:
+    """(found, amplitude, ratio_db, significance, detected) of the line nearest ``target``."""
+    from scipy.special import gammaincinv
+
+    half_width = max(tolerance * target, 1.0 * resolution)
+    lo, hi = np.searchsorted(freqs, (target - half_width, target + half_width + 1e-9 * target))
+    if hi <= lo:
         return target, 0.0, 0.0, 0.0, False
-    i = np.flatnonzero(inside)[np.argmax(spectrum[inside])]
-    # Local median: a window 10 search widths wide (at least 20 bins) around the line.
-    window = max(10 * half_width, 20 * resolution)
-    around = (freqs >= target - window) & (freqs <= target + window) & ~inside
-    floor = max(np.median(spectrum[around]) if around.any() else 0.0, floor_level)
-    ratio = 20 * np.log10(spectrum[i] / floor) if floor > 0 and spectrum[i] > 0 else 0.0
-    snr = 10 * np.log10(spectrum[i] / noise_power) if noise_power > 0 and spectrum[i] > 0 else STRENGTH_CAP_DB
-    detected = ratio >= threshold_db and snr >= 0.0
-    return float(freqs[i]), float(spectrum[i]), float(ratio), float(snr), bool(detected)
+    i = lo + int(np.argmax(power[lo:hi]))
+    # The local floor: a window floor_width to either side, the search window left out; its median
+    # over the median of a mean of dof exponentials is the mean power of the noise there.
+    window = max(floor_width, 20 * resolution)
+    a, b = np.searchsorted(freqs, (target - window, target + window))
+    around = np.concatenate([power[a:lo], power[hi:b]])
+    median = float(np.median(around)) if around.size >= 8 else 0.0
+    if median <= 0 or power[i] <= 0:
+        return float(freqs[i]), float(np.sqrt(max(power[i], 0.0))), 0.0, 0.0, False
+    mean = median / (float(gammaincinv(dof, 0.5)) / dof)
+    significance = _significance(power[i] / mean, dof, hi - lo)
+    return (float(freqs[i]), float(np.sqrt(power[i])), float(10 * np.log10(power[i] / median)), significance,
+            bool(significance >= threshold))
 
 
 def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[FamilySpec],
-                      tolerance: float = 0.02, threshold_db: float = 6.0, floor: float = 0.0,
-                      noise_power: float = 0.0, relative_floor_db: float = RELATIVE_FLOOR_DB) -> list[FamilyResult]:
+                      tolerance: float = 0.01, threshold: float = DETECTION_SIGMA, floor_width: float = 0.0,
+                      shaft: float = 0.0, segments: int = 1,
+                      relative_floor_db: float = RELATIVE_FLOOR_DB) -> list[FamilyResult]:
     """Search every harmonic (and sideband) of every family in a spectrum, and attribute each
     spectral line to one family at most.
 
     Parameters
     ----------
-    freqs, spectrum : the SES (Hz or orders, and amplitude)
+    freqs, spectrum : the SES (Hz or orders, and amplitude; best averaged over segments, see
+        :func:`~app.analysis.envelope.averaged_spectrum`, so that its floor is steady)
     families : what to search, see :func:`fault_families` (earlier families win ties)
-    tolerance : relative half-width of the search band (slip), at least 1.5 bins
-    threshold_db : height over the local median above which a line counts as detected
-    floor : lowest floor the height is taken against (the SES level of the sensor's noise)
-    noise_power : the sensor noise's power in the band (SES units): a line below it is no line a
-        sensor would show, and a line's ``snr_db`` is taken against it
+    tolerance : relative half-width of the search window (slip), at least one bin
+    threshold : significance (robust deviations over the largest of noise) of a detected line
+    floor_width : the local floor and scatter are taken this far to either side of a line (same
+        unit as ``freqs``), at least 20 bins
+    shaft : the shaft's rate in that unit: every family's comb may carry shaft-rate sidebands
+    segments : how many half-overlapping Hann segments the spectrum averages (a bin of noise is
+        then about a mean of 0.9 x segments exponential powers)
     relative_floor_db : a line this far below the strongest defect line does not count
 
     A line found by two families (4 x BPFO and 3 x 2BSF of the paper bearing; a BPFI sideband on a
     BPFO harmonic) counts for the one whose expected frequency it matches most closely, a
     harmonic before a sideband, a defect family before the descriptive ones (BSF, FTF, shaft);
-    a sideband counts only beside its detected carrier.
+    a sideband counts only beside its detected carrier.  Nothing here depends on the spectrum's
+    scale: the same lines are found in a signal in g and in m/s^2.
     """
     resolution = freqs[1] - freqs[0]
     nyquist = freqs[-1]
+    power = np.asarray(spectrum, dtype=float) ** 2
+    dof = max(1.0, EFFECTIVE_SEGMENTS * segments)
     results = []
     for spec in families:
-        result = FamilyResult(spec.name, spec.base, sideband_label=spec.sideband_label, sideband=spec.sideband)
+        result = FamilyResult(spec.name, spec.base, sideband_label=spec.sideband_label, sideband=spec.sideband,
+                              shaft=shaft)
         for k in range(1, spec.harmonics + 1):
             offsets = (0, -1, 1) if spec.sideband else (0,)
             for offset in offsets:
                 target = k * spec.base + offset * spec.sideband
                 if target <= 0 or target > nyquist:
                     continue
-                found, amplitude, ratio, snr, detected = _search(freqs, spectrum, target, tolerance, resolution,
-                                                                 threshold_db, floor, noise_power)
-                result.lines.append(Line(k, offset, target, found, amplitude, ratio, detected, snr))
+                found, amplitude, ratio, significance, detected = _search(
+                    freqs, power, target, tolerance, resolution, floor_width, threshold, dof)
+                result.lines.append(Line(k, offset, target, found, amplitude, ratio, detected, significance))
         results.append(result)
     _attribute(results, tolerance, resolution)
     _relative_floor(results, relative_floor_db)
@@ -264,47 +297,75 @@ def _relative_floor(results: list[FamilyResult], relative_floor_db: float) -> No
 
 @dataclass(frozen=True)
 class Calibration:
-    """The diagnosis' logistic model: a defect family's logit is ``score_weight`` x its score plus
-    ``strength_weight`` x its strength; healthy's is ``healthy_logit``.  Fitted by maximum
-    likelihood on the labelled evaluation set (``benchmarks/diagnosis_eval.py --fit``)."""
+    """The diagnosis' logistic model: a defect family's logit is ``score_weight`` x its
+    :attr:`FamilyResult.score`; healthy's is ``healthy_logit`` less ``impulsiveness_weight`` x
+    ln(1 + the signal's largest spectral kurtosis): an impulsive signal whose impacts show no
+    family's period is a fault the envelope cannot place, not a healthy bearing.  Fitted by
+    maximum likelihood on real recordings and simulated signals together, cross-validated by
+    record (``benchmarks/real_recordings.py --calibrate``, docs/validation.md)."""
 
     score_weight: float
-    strength_weight: float
     healthy_logit: float
+    impulsiveness_weight: float
 
 
-# benchmarks/diagnosis_eval.py --per-cell 8 --seed 3 --fit (320 signals; evaluated on seed 4: docs/validation.md)
-CALIBRATION = Calibration(score_weight=13.94, strength_weight=31.73, healthy_logit=20.56)
+# benchmarks/real_recordings.py --calibrate (19 CWRU records and 160 simulated signals of
+# benchmarks/diagnosis_eval.py --per-cell 4 --seed 3; docs/validation.md, "Calibration")
+CALIBRATION = Calibration(score_weight=4.147, healthy_logit=3.55, impulsiveness_weight=2.317)
+# Below this probability the most probable answer is not given: the diagnosis is "undetermined",
+# with the answers still in question.
+DECISION_PROBABILITY = 0.6
+CANDIDATE_PROBABILITY = 0.15  # an answer this probable is named among an undetermined one's candidates
 
 
-def diagnose(results: list[FamilyResult], calibration: Calibration = CALIBRATION) -> Diagnosis:
-    """The probabilities of outer race, inner race, ball and healthy, and the most probable.
+def _family_words(family: FamilyResult) -> str:
+    sidebands = f", {family.n_sidebands_detected} {family.sideband_label} sidebands" if family.sideband_label else ""
+    return f"{family.n_detected} of {len(family.harmonics)} harmonics{sidebands}, evidence {family.score:.2f}"
 
-    Each defect family's evidence is its lines (:attr:`FamilyResult.score`, after attribution)
-    and how far above a real sensor's noise it stands (:attr:`FamilyResult.strength`); healthy
-    is the answer when no family has either.  A softmax over the calibrated logits gives
-    probabilities whose confidence means what it says on the evaluation set (docs/validation.md).
+
+def logits(scores: dict[str, float], impulsiveness: float, calibration: Calibration = CALIBRATION) -> dict:
+    """The calibrated logit of each defect family (by name, from its score) and of healthy."""
+    out = {name: calibration.score_weight * score for name, score in scores.items()}
+    out["healthy"] = calibration.healthy_logit - calibration.impulsiveness_weight * math.log1p(max(impulsiveness, 0.0))
+    return out
+
+
+def diagnose(results: list[FamilyResult], calibration: Calibration = CALIBRATION,
+             decision_probability: float = DECISION_PROBABILITY, impulsiveness: float = 0.0) -> Diagnosis:
+    """The probabilities of outer race, inner race, ball and healthy, and the verdict.
+
+    Each defect family's evidence is its lines (:attr:`FamilyResult.score`, after attribution);
+    healthy is the answer when no family has enough of it and the signal is not impulsive
+    (``impulsiveness``: its largest spectral kurtosis, 0 for Gaussian noise).  A softmax over the calibrated logits
+    gives probabilities whose confidence means what it says on the calibration set
+    (docs/validation.md).  When the most probable answer is less probable than
+    ``decision_probability``, the verdict is ``undetermined``, naming the candidates.
     """
     defect = [r for r in results if r.name in DEFECT_FAMILIES and r.resolvable]
     unresolved = [r.name for r in results if r.name in DEFECT_FAMILIES and not r.resolvable]
     short = f"; {', '.join(unresolved)} not searched: the record is too short for them" if unresolved else ""
-    logits = {r.name: calibration.score_weight * r.score + calibration.strength_weight * r.strength for r in defect}
-    logits["healthy"] = calibration.healthy_logit
-    top = max(logits.values())
-    weights = {name: math.exp(value - top) for name, value in logits.items()}
+    values = logits({r.name: r.score for r in defect}, impulsiveness, calibration)
+    top = max(values.values())
+    weights = {name: math.exp(value - top) for name, value in values.items()}
     total = sum(weights.values())
     probabilities = {DEFECT_FAMILIES.get(name, name): round(w / total, 4) for name, w in weights.items()}
-    best = max(logits, key=logits.get)
+    ranked = sorted(values, key=values.get, reverse=True)
+    best = ranked[0]
     confidence = round(weights[best] / total, 3)
-    strongest = max(defect, key=lambda r: logits[r.name])
+    strongest = max(defect, key=lambda r: r.score)
+    if confidence < decision_probability:
+        candidates = tuple(DEFECT_FAMILIES.get(name, name) for name in ranked
+                           if weights[name] / total >= CANDIDATE_PROBABILITY)
+        odds = ", ".join(f"{label} {probabilities[label]:.2f}" for label in candidates)
+        return Diagnosis("undetermined", None, confidence,
+                         f"the evidence does not separate {' from '.join(candidates) if len(candidates) == 2 else 'the answers'} "
+                         f"({odds}); the strongest family, {strongest.name}: {_family_words(strongest)}{short}",
+                         probabilities, candidates)
     if best == "healthy":
         return Diagnosis("healthy", None, confidence,
-                         f"no defect family stands out: the strongest, {strongest.name}, has {strongest.n_detected} "
-                         f"of {len(strongest.harmonics)} harmonics (evidence {strongest.score:.2f}, "
-                         f"{STRENGTH_CAP_DB * strongest.strength:.0f} dB over the sensor noise){short}", probabilities)
+                         f"no defect family's lines outweigh a healthy bearing's: the strongest, {strongest.name} "
+                         f"({_family_words(strongest)}), has probability "
+                         f"{probabilities[DEFECT_FAMILIES[strongest.name]]:.2f}{short}", probabilities, ("healthy",))
     family = next(r for r in defect if r.name == best)
-    sidebands = f", {family.n_sidebands_detected} {family.sideband_label} sidebands" if family.sideband_label else ""
-    return Diagnosis(DEFECT_FAMILIES[best], best, confidence,
-                     f"{best}: {family.n_detected} of {len(family.harmonics)} harmonics{sidebands}; evidence "
-                     f"{family.score:.2f}, strongest line {STRENGTH_CAP_DB * family.strength:.0f} dB over the "
-                     f"sensor noise{short}", probabilities)
+    return Diagnosis(DEFECT_FAMILIES[best], best, confidence, f"{best}: {_family_words(family)}{short}",
+                     probabilities, (DEFECT_FAMILIES[best],))

@@ -3,7 +3,7 @@
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from app.analysis.envelope import amplitude_spectrum, bandpass, squared_envelope
+from app.analysis.envelope import averaged_spectrum, squared_envelope
 
 
 def angle_resample(x: np.ndarray, omega: np.ndarray, fs: float, samples_per_rev: int
@@ -28,13 +28,15 @@ def angle_resample(x: np.ndarray, omega: np.ndarray, fs: float, samples_per_rev:
 
 
 def envelope_order_spectrum(x: np.ndarray, omega: np.ndarray, fs: float, band=None,
-                            samples_per_rev: int = 256) -> tuple[np.ndarray, np.ndarray]:
+                            samples_per_rev: int = 256, resolution: float | None = None
+                            ) -> tuple[np.ndarray, np.ndarray, int]:
     """Squared envelope spectrum against shaft orders.
 
     The band-pass and the envelope are taken in time (the resonance is fixed in Hz); only the
     squared envelope is resampled to the angle domain (the fault repeats per revolution).
-    Returns (orders, amplitude).
+    ``resolution`` (orders) averages segments as :func:`~app.analysis.envelope.averaged_spectrum`
+    does; ``None``: one segment.  Returns (orders, amplitude, segments averaged).
     """
-    envelope = squared_envelope(bandpass(x, fs, band))
+    envelope = squared_envelope(x, fs, band)
     _, resampled = angle_resample(envelope, omega, fs, samples_per_rev)
-    return amplitude_spectrum(resampled, samples_per_rev)
+    return averaged_spectrum(resampled, samples_per_rev, resolution)

@@ -12,7 +12,6 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from app.analysis.constants import DEFAULT_NOISE_FLOOR
 from app.analysis.units import DEFAULT_UNIT, normalise_unit
 
 FORMATS = ("csv", "tsv", "txt", "dat", "npz", "wav", "mat")
@@ -45,8 +44,7 @@ class AnalysisRequest(BaseModel):
     band_high: float | None = Field(None, gt=0)
     full_band: bool = False
     prewhiten: bool | Literal["auto"] = Field("auto", description="cepstral pre-whitening: true, false, or auto "
-                                              "(when discrete components dominate the spectrum)")
-    noise_floor: float = Field(DEFAULT_NOISE_FLOOR, ge=0, description="sensor noise RMS in the signal's unit")
+                                              "(the same as true)")
     unit: Literal["g", "m/s^2", "mm/s", "V"] = Field(DEFAULT_UNIT, description="the signal's unit, stated in the "
                                                      "result and the report (m/s2 is taken as m/s^2)")
     name: str = Field("", max_length=200)
@@ -121,7 +119,7 @@ def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | N
     analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
                        pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
                        speed_hz=speed_hz, omega=omega, band=band, prewhitening=request.prewhiten,
-                       noise_floor=request.noise_floor, checkpoint=checkpoint)
+                       checkpoint=checkpoint)
     return signal, analysis, entry, source
 
 

@@ -175,9 +175,11 @@ def summary_page(report: ReportInput) -> Figure:
     domain = (f"shaft orders (order tracking, speed spread {100 * a.speed_spread:.1f} %)"
               if a.domain == "order" else "frequency")
     method = (f"Method: demodulation band {band[0]:.0f}-{band[1]:.0f} Hz ({a.band_source}); squared envelope "
-              f"spectrum against {domain}; line search ±{100 * a.tolerance:g} %, a line detected {a.threshold_db:g} dB "
-              f"above the local median and above the sensor noise floor of {a.noise_floor:g} {tex_unit(report.unit)} RMS; "
-              f"each line evidence for one family at most" + ("; cepstral pre-whitening" if a.prewhitened else "")
+              f"spectrum against {domain}, averaged over segments; line search ±{100 * a.tolerance:g} %, a line "
+              f"detected at {a.threshold:g} sigma of the chance that the local floor's noise reaches it; each line evidence "
+              f"for one family at most" + ("; cepstral pre-whitening" if a.prewhitened else "")
+              + (f"; sensor noise of {a.sensor_noise:g} {tex_unit(report.unit)} RMS added to the simulated signal"
+                 if a.sensor_noise else "")
               + ". Families: BPFO, ball pass outer race; BPFI, inner race, with sidebands at $\\pm f_r$, the shaft's "
               "rotation frequency; 2xBSF, twice the ball spin frequency, with $\\pm$FTF (cage) sidebands.")
     legend = ("Defects: B width (along the race or the ball's surface), L length (across the race), H depth; "
