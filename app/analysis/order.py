@@ -1,7 +1,6 @@
 """Order tracking: resampling to the shaft-angle domain for variable speed."""
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
 from app.analysis.envelope import averaged_spectrum, squared_envelope
 
@@ -20,6 +19,8 @@ def angle_resample(x: np.ndarray, omega: np.ndarray, fs: float, samples_per_rev:
     -------
     (shaft angle in revolutions, x at those angles), linear interpolation.
     """
+    from scipy.integrate import cumulative_trapezoid  # 0.4 s of imports: only where the speed varies
+
     revolutions = cumulative_trapezoid(np.asarray(omega, dtype=float), dx=1 / fs, initial=0.0) / (2 * np.pi)
     if np.any(np.diff(revolutions) < 0):
         raise ValueError("the shaft turns backwards: order tracking needs omega >= 0")
