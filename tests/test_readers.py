@@ -370,3 +370,14 @@ def test_a_ragged_line_is_named(tmp_path):
     path.write_text("time;acc\n0;1\n0.1;2\n0.2\n0.3;4\n")
     with pytest.raises(AnalysisError, match="line 4: got 1 columns instead of 2"):
         read_signal(path)
+
+
+def test_a_latin1_header_and_a_byte_order_mark(tmp_path):
+    rows = "".join(f"{t:.5f};{a:.6f}\n" for t, a in zip(T, A))
+    latin = tmp_path / "l1.csv"
+    latin.write_bytes("time;Beschleunigung m/s²\n".encode("latin-1") + rows.encode())
+    assert read_signal(latin, "Beschleunigung m/s²").fs == pytest.approx(10000)
+    marked = tmp_path / "bom.csv"
+    marked.write_bytes("\ufefftime;acc\n".encode("utf-8") + rows.encode())
+    signal = read_signal(marked, "acc")
+    assert signal.fs == pytest.approx(10000) and np.allclose(signal.x, A, atol=1e-6)

@@ -259,7 +259,12 @@ def _read_text(path: Path, bounded) -> dict[str, np.ndarray]:
         head = handle.read(1 << 16)
     if b"\0" in head:
         raise AnalysisError(f"cannot read {source}: binary data, not delimited text")
-    raw = head.decode("utf-8", errors="replace").lstrip("\ufeff").splitlines()[:200]
+    try:  # UTF-8 (a character cut at the end of the head aside), else Latin-1, which reads any byte
+        head[:-4 if len(head) == 1 << 16 else None].decode("utf-8")
+        encoding = "utf-8-sig"
+    except UnicodeDecodeError:
+        encoding = "latin-1"
+    raw = head.decode(encoding, errors="replace").lstrip("\ufeff").splitlines()[:200]
     if len(head) == 1 << 16 and len(raw) > 1:
         raw = raw[:-1]  # the last one may be cut
     meaningful = [i for i, line in enumerate(raw) if line.strip() and not line.lstrip().startswith("#")]
@@ -276,14 +281,14 @@ def _read_text(path: Path, bounded) -> dict[str, np.ndarray]:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a malformed line is an error, not a warning
         if decimal_comma:
-            with open(path, encoding="utf-8", errors="replace") as handle:
+            with open(path, encoding=encoding) as handle:
                 table = np.genfromtxt((line.replace(",", ".") for line in handle), **options)
         else:
             try:  # numpy's fast parser first; genfromtxt says which line is wrong
                 table = np.loadtxt(path, delimiter=separator, skiprows=options["skip_header"], dtype=float,
-                                   quotechar='"', ndmin=2, encoding="utf-8")
+                                   quotechar='"', ndmin=2, encoding=encoding)
             except ValueError:
-                table = np.genfromtxt(path, encoding="utf-8", **options)
+                table = np.genfromtxt(path, encoding=encoding, **options)
     table = np.asarray(table, dtype=float)
     if table.size == 0:
         raise AnalysisError(f"{source} holds no values")
