@@ -10,39 +10,22 @@ recordings beside hundreds of simulated signals).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from app.analysis.faults import (
-    CANDIDATE_PROBABILITY, DECISION_PROBABILITY, DEFECT_FAMILIES, Calibration, logits,
-)
+from app.analysis.faults import DEFECT_FAMILIES, Calibration, verdict
 
-FAMILY_LABEL = DEFECT_FAMILIES
 ANSWERS = list(DEFECT_FAMILIES) + ["healthy"]
 PRIOR_SCALE = 10.0
-
-
-def _name(label: str) -> str:
-    return next((n for n, lab in FAMILY_LABEL.items() if lab == label), "healthy")
-
-
-def probabilities(record: dict, calibration: Calibration) -> dict[str, float]:
-    """Each answer's probability (by label) for one record under ``calibration``."""
-    values = logits(record["features"], record["impulsiveness"], calibration)
-    top = max(values.values())
-    weights = {FAMILY_LABEL.get(n, n): math.exp(v - top) for n, v in values.items()}
-    total = sum(weights.values())
-    return {label: w / total for label, w in weights.items()}
 
 
 def fit(records: list[dict], weights: list[float] | None = None, start: Calibration | None = None) -> Calibration:
     """The maximum a-posteriori calibration on ``records`` (``weights``: each record's weight)."""
     from scipy.optimize import minimize
 
-    scores = np.array([[r["features"].get(n, 0.0) for n in FAMILY_LABEL] for r in records])
+    scores = np.array([[r["features"].get(n, 0.0) for n in DEFECT_FAMILIES] for r in records])
     impulsive = np.log1p(np.maximum([r["impulsiveness"] for r in records], 0.0))
-    truth = np.array([ANSWERS.index(_name(r["label"])) for r in records])
+    names = {label: name for name, label in DEFECT_FAMILIES.items()} | {"healthy": "healthy"}
+    truth = np.array([ANSWERS.index(names[r["label"]]) for r in records])
     w = np.ones(len(records)) if weights is None else np.asarray(weights, dtype=float)
 
     def loss(p):
@@ -56,17 +39,20 @@ def fit(records: list[dict], weights: list[float] | None = None, start: Calibrat
     return Calibration(*(round(float(v), 3) for v in best.x))
 
 
-def verdict(record: dict, calibration: Calibration) -> tuple[str, float]:
-    """(answer, confidence) as :func:`app.analysis.faults.diagnose` gives them: ``undetermined``
-    below DECISION_PROBABILITY."""
-    p = probabilities(record, calibration)
-    best = max(p, key=p.get)
-    return ("undetermined" if p[best] < DECISION_PROBABILITY else best), p[best]
-
-
 def rediagnose(records: list[dict], calibration: Calibration) -> None:
-    """Each record's answer and confidence again, under ``calibration``."""
+    """Each record's answer, confidence and candidates again, under ``calibration``."""
     for r in records:
-        r["ours"], r["confidence"] = verdict(r, calibration)
-        r["candidates"] = [label for label, q in sorted(probabilities(r, calibration).items(), key=lambda kv: -kv[1])
-                           if q >= CANDIDATE_PROBABILITY]
+        r["ours"], r["confidence"], _, candidates = verdict(r["features"], r["impulsiveness"], calibration)
+        r["candidates"] = list(candidates)
+
+
+def peer_family(freqs: np.ndarray, ses: np.ndarray, fault) -> str:
+    """Smith & Randall's family rule: the defect family (BPFO, BPFI, 2xBSF of ``fault``, a
+    FaultFrequencies) whose first three harmonics stand highest over the SES's median."""
+    floor = np.median(ses[1:])
+    resolution = freqs[1] - freqs[0]
+    strength = {}
+    for name, base in (("BPFO", fault.bpfo), ("BPFI", fault.bpfi), ("2xBSF", 2 * fault.bsf)):
+        windows = [np.abs(freqs - k * base) <= max(0.02 * k * base, 1.5 * resolution) for k in (1, 2, 3)]
+        strength[name] = sum(ses[inside].max() / floor for inside in windows if inside.any())
+    return DEFECT_FAMILIES[max(strength, key=strength.get)]

@@ -33,9 +33,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.analysis import analyze, fast_kurtogram, prewhiten, squared_envelope_spectrum  # noqa: E402
 from app.analysis.constants import SIMULATED_SENSOR_NOISE  # noqa: E402
+from app.analysis.faults import DEFECT_FAMILIES  # noqa: E402
 from app.engine import fault_frequencies, simulate  # noqa: E402
 from app.scenario import lookup_bearing  # noqa: E402
-from benchmarks.calibration import FAMILY_LABEL, fit, rediagnose  # noqa: E402
+from benchmarks.calibration import fit, peer_family, rediagnose  # noqa: E402
 
 CLASSES = ("outer race", "inner race", "ball", "healthy")
 LOCATION = {"outer race": "outer", "inner race": "inner", "ball": "ball"}
@@ -82,17 +83,7 @@ def peer(x: np.ndarray, case: dict) -> str:
     f = fault_frequencies(b.n_balls, b.ball_diameter, b.pitch_diameter, case["speed"], b.contact_angle_deg)
     white = prewhiten(x)
     band = fast_kurtogram(white, FS).band
-    freqs, ses = squared_envelope_spectrum(white, FS, band)
-    floor = np.median(ses[1:])
-    strength = {}
-    for name, base in (("BPFO", f.bpfo), ("BPFI", f.bpfi), ("2xBSF", 2 * f.bsf)):
-        total = 0.0
-        for k in (1, 2, 3):
-            inside = np.abs(freqs - k * base) <= max(0.02 * k * base, 1.5 * (freqs[1] - freqs[0]))
-            if inside.any():
-                total += ses[inside].max() / floor
-        strength[name] = total
-    return FAMILY_LABEL[max(strength, key=strength.get)]
+    return peer_family(*squared_envelope_spectrum(white, FS, band), f)
 
 
 def evaluate(case: dict) -> dict:
@@ -103,7 +94,7 @@ def evaluate(case: dict) -> dict:
     a = analyze(x, FS, n_balls=b.n_balls, ball_diameter=b.ball_diameter, pitch_diameter=b.pitch_diameter,
                 contact_angle_deg=b.contact_angle_deg, speed_hz=case["speed"], sensor_noise=SIMULATED_SENSOR_NOISE)
     seconds = time.perf_counter() - started
-    features = {f.name: f.score for f in a.families if f.name in FAMILY_LABEL}
+    features = {f.name: f.score for f in a.families if f.name in DEFECT_FAMILIES}
     return {**{k: v for k, v in case.items() if k != "scenario"}, "ours": a.diagnosis.label,
             "confidence": a.diagnosis.confidence, "reason": a.diagnosis.reason, "peer": peer(x, case),
             "features": features, "impulsiveness": a.impulsiveness, "seconds": seconds}

@@ -40,11 +40,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.analysis import analyze  # noqa: E402
-from app.analysis.faults import CALIBRATION  # noqa: E402
+from app.analysis.faults import CALIBRATION, DEFECT_FAMILIES  # noqa: E402
 from app.analysis.readers import read_signal  # noqa: E402
 from app.engine.frequencies import fault_frequencies  # noqa: E402
-from app.scenario import lookup_bearing  # noqa: E402
-from benchmarks.calibration import FAMILY_LABEL, fit, rediagnose  # noqa: E402
+from app.scenario.catalog import custom_bearing, lookup_bearing  # noqa: E402
+from benchmarks.calibration import fit, peer_family, rediagnose  # noqa: E402
 
 DEFAULT_MANIFEST = ROOT.parent / "shared" / "measured" / "manifest.json"
 LOCATIONS = ("outer race", "inner race", "ball")
@@ -54,10 +54,12 @@ REAL_WEIGHT = 5.0  # a real record counts as this many simulated ones in --calib
 
 
 def geometry(entry: dict) -> dict:
+    """The analysis' bearing arguments of a manifest entry: its geometry, or its designation's."""
     if "n_balls" in entry:
-        return {k: entry[k] for k in ("n_balls", "ball_diameter", "pitch_diameter")} | {
-            "contact_angle_deg": entry.get("contact_angle_deg", 0.0)}
-    b = lookup_bearing(entry["bearing"])
+        b = custom_bearing(entry["n_balls"], entry["ball_diameter"], entry["pitch_diameter"],
+                           entry.get("contact_angle_deg", 0.0))
+    else:
+        b = lookup_bearing(entry["bearing"])
     return {"n_balls": b.n_balls, "ball_diameter": b.ball_diameter, "pitch_diameter": b.pitch_diameter,
             "contact_angle_deg": b.contact_angle_deg}
 
@@ -86,12 +88,7 @@ def peer(x: np.ndarray, fs: float, freqs) -> str | None:
         return None
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):  # it prints
         _, _, f, spectrum = benchmark_method(np.array(x, dtype=float), fs)
-    floor = np.median(spectrum[1:])
-    strength = {}
-    for name, base in (("BPFO", freqs.bpfo), ("BPFI", freqs.bpfi), ("2xBSF", 2 * freqs.bsf)):
-        strength[name] = sum(spectrum[np.abs(f - k * base) <= max(0.02 * k * base, 1.5 * (f[1] - f[0]))].max() / floor
-                             for k in (1, 2, 3))
-    return FAMILY_LABEL[max(strength, key=strength.get)]
+    return peer_family(f, spectrum, freqs)
 
 
 def evaluate(entry: dict, folder: Path, scratch: Path, with_peer: bool) -> dict:
@@ -105,7 +102,7 @@ def evaluate(entry: dict, folder: Path, scratch: Path, with_peer: bool) -> dict:
     return {"id": entry.get("id", entry["file"]), "label": entry["truth"], "grade": entry.get("sr2015_grade"),
             "ours": d.label, "confidence": d.confidence, "candidates": list(d.candidates), "reason": d.reason,
             "peer": peer(x, fs, freqs) if with_peer else None, "seconds": seconds,
-            "features": {f.name: f.score for f in a.families if f.name in FAMILY_LABEL},
+            "features": {f.name: f.score for f in a.families if f.name in DEFECT_FAMILIES},
             "impulsiveness": a.impulsiveness, "band": list(a.band)}
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -102,8 +103,8 @@ def _check_signal(x, fs) -> np.ndarray:
     return x
 
 
-def _view(signal, fs, chosen, source, kurtogram, omega, spread, speed_hz, freqs, harmonics, tolerance,
-          threshold, duration):
+def _view(signal, fs, chosen, source, *, omega, spread, speed_hz, freqs, harmonics, tolerance, threshold,
+          duration) -> dict:
     """The SES of ``signal`` in one band and the families found in it."""
     if omega is not None and spread > VARIABLE_SPEED:
         domain, search = "order", freqs.orders()
@@ -124,7 +125,7 @@ def _view(signal, fs, chosen, source, kurtogram, omega, spread, speed_hz, freqs,
     found = {f.name: f for f in families}
     families = [found.get(s.name) or FamilyResult(s.name, s.base, sideband_label=s.sideband_label, sideband=s.sideband,
                                                   resolvable=False) for s in specs]
-    return {"band": chosen, "band_source": source, "kurtogram": kurtogram, "domain": domain, "frequencies": search,
+    return {"band": chosen, "band_source": source, "domain": domain, "frequencies": search,
             "spectrum_x": spectrum_x, "spectrum": spectrum, "families": families}
 
 
@@ -209,28 +210,28 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         white = prewhiten(measured)
         signal = white * (np.std(measured) / np.std(white))
     check()
-    common = (omega, spread, speed_hz, freqs, harmonics, tolerance, threshold, duration)
+    view_of = partial(_view, signal, fs, omega=omega, spread=spread, speed_hz=speed_hz, freqs=freqs,
+                      harmonics=harmonics, tolerance=tolerance, threshold=threshold, duration=duration)
+    kurtogram = None
     if band == "kurtogram":
         # The envelope must hold the first three harmonics searched (and their sidebands) twice over.
         highest = min(harmonics, 3) * max(freqs.bpfi + freqs.shaft, freqs.edf + freqs.ftf, freqs.bpfo)
         peak_speed = float(np.max(omega)) / (2 * np.pi) if omega is not None else speed_hz
         kurtogram = fast_kurtogram(signal, fs, min_bandwidth=2 * highest * peak_speed / speed_hz, checkpoint=check)
         check()
-        views = [_view(signal, fs, kurtogram.band, "kurtogram", kurtogram, *common),
-                 _view(signal, fs, (0.0, USABLE_FRACTION * fs / 2), "full", kurtogram, *common)]
+        views = [view_of(kurtogram.band, "kurtogram"), view_of((0.0, USABLE_FRACTION * fs / 2), "full")]
         view = max(views, key=_strongest)  # the first, the kurtogram's, on a tie
     elif band is None or band == "full":
-        view = _view(signal, fs, (0.0, fs / 2), "full", None, *common)
+        view = view_of((0.0, fs / 2), "full")
     else:
-        view = _view(signal, fs, chosen, "manual", None, *common)
+        view = view_of(chosen, "manual")
     check()
     chosen = view["band"]
     filtered = bandpass(signal, fs, chosen)
-    sk = (view["kurtogram"].max_kurtosis if view["band_source"] == "kurtogram"
-          else band_kurtosis(signal, fs, chosen))
-    impulsiveness = view["kurtogram"].max_kurtosis if view["kurtogram"] is not None else sk
+    sk = kurtogram.max_kurtosis if view["band_source"] == "kurtogram" else band_kurtosis(signal, fs, chosen)
+    impulsiveness = kurtogram.max_kurtosis if kurtogram is not None else sk
     return Analysis(
-        fs=fs, band=chosen, band_source=view["band_source"], band_kurtosis=sk, kurtogram=view["kurtogram"],
+        fs=fs, band=chosen, band_source=view["band_source"], band_kurtosis=sk, kurtogram=kurtogram,
         speed_hz=speed_hz, speed_spread=spread, domain=view["domain"], frequencies=view["frequencies"],
         spectrum_x=view["spectrum_x"], spectrum=view["spectrum"], families=view["families"],
         diagnosis=diagnose(view["families"], calibration, impulsiveness=impulsiveness),

@@ -88,10 +88,8 @@ def amplitude_spectrum(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray
 
     Returns (frequencies Hz, amplitude in the units of x; a sine of amplitude A shows as A).
     """
-    x = np.asarray(x, dtype=float) - np.mean(x)
-    window = np.hanning(x.size)
-    spectrum = np.abs(np.fft.rfft(x * window)) * 2 / window.sum()
-    return np.fft.rfftfreq(x.size, 1 / fs), spectrum
+    freqs, amplitude, _ = averaged_spectrum(x, fs)
+    return freqs, amplitude
 
 
 def averaged_spectrum(y: np.ndarray, rate: float, resolution: float | None = None

@@ -15,6 +15,7 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from scipy.special import erfcinv, gammaincc, gammaincinv
 
 from app.engine.frequencies import FaultFrequencies
 
@@ -171,33 +172,29 @@ def _significance(relative: float, dof: float, bins: int) -> float:
     standing ``relative`` times the local mean power, where a bin of noise is a mean of ``dof``
     exponential powers (Gamma-distributed): z with P(N(0,1) > z) = P(the largest of the bins of
     noise reaches it)."""
-    from scipy.special import erfcinv, gammaincc
-
     tail = float(gammaincc(dof, dof * relative))
     chance = min(1.0, max(-math.expm1(bins * math.log1p(-min(tail, 1 - 1e-16))), 1e-300))
     return float(math.sqrt(2.0) * erfcinv(2.0 * chance)) if chance < 0.5 else 0.0
 
 
-def _search(freqs, power, target, tolerance, resolution, floor_width, threshold, dof
+def _search(freqs, power, target, tolerance, resolution, floor_width, threshold, dof, median_of_mean
             ) -> tuple[float, float, float, float, bool]:
-    """(found, amplitude, ratio_db, significance, detected) of the line nearest ``target``."""
-    from scipy.special import gammaincinv
-
+    """(found, amplitude, ratio_db, significance, detected) of the line nearest ``target``;
+    ``median_of_mean``: the median of a noise bin over its mean."""
     half_width = max(tolerance * target, 1.0 * resolution)
     lo, hi = np.searchsorted(freqs, (target - half_width, target + half_width + 1e-9 * target))
     if hi <= lo:
         return target, 0.0, 0.0, 0.0, False
     i = lo + int(np.argmax(power[lo:hi]))
     # The local floor: a window floor_width to either side, the search window left out; its median
-    # over the median of a mean of dof exponentials is the mean power of the noise there.
+    # over a noise bin's median-to-mean ratio is the noise's mean power there.
     window = max(floor_width, 20 * resolution)
     a, b = np.searchsorted(freqs, (target - window, target + window))
     around = np.concatenate([power[a:lo], power[hi:b]])
     median = float(np.median(around)) if around.size >= 8 else 0.0
     if median <= 0 or power[i] <= 0:
         return float(freqs[i]), float(np.sqrt(max(power[i], 0.0))), 0.0, 0.0, False
-    mean = median / (float(gammaincinv(dof, 0.5)) / dof)
-    significance = _significance(power[i] / mean, dof, hi - lo)
+    significance = _significance(power[i] * median_of_mean / median, dof, hi - lo)
     return (float(freqs[i]), float(np.sqrt(power[i])), float(10 * np.log10(power[i] / median)), significance,
             bool(significance >= threshold))
 
@@ -215,7 +212,7 @@ def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[Fa
         :func:`~app.analysis.envelope.averaged_spectrum`, so that its floor is steady)
     families : what to search, see :func:`fault_families` (earlier families win ties)
     tolerance : relative half-width of the search window (slip), at least one bin
-    threshold : significance (robust deviations over the largest of noise) of a detected line
+    threshold : significance (sigma, see :class:`Line`) of a detected line
     floor_width : the local floor and scatter are taken this far to either side of a line (same
         unit as ``freqs``), at least 20 bins
     shaft : the shaft's rate in that unit: every family's comb may carry shaft-rate sidebands
@@ -233,6 +230,7 @@ def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[Fa
     nyquist = freqs[-1]
     power = np.asarray(spectrum, dtype=float) ** 2
     dof = max(1.0, EFFECTIVE_SEGMENTS * segments)
+    median_of_mean = float(gammaincinv(dof, 0.5)) / dof  # of a mean of dof exponentials (Gamma)
     results = []
     for spec in families:
         result = FamilyResult(spec.name, spec.base, sideband_label=spec.sideband_label, sideband=spec.sideband,
@@ -244,7 +242,7 @@ def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[Fa
                 if target <= 0 or target > nyquist:
                     continue
                 found, amplitude, ratio, significance, detected = _search(
-                    freqs, power, target, tolerance, resolution, floor_width, threshold, dof)
+                    freqs, power, target, tolerance, resolution, floor_width, threshold, dof, median_of_mean)
                 result.lines.append(Line(k, offset, target, found, amplitude, ratio, detected, significance))
         results.append(result)
     _attribute(results, tolerance, resolution)
@@ -330,42 +328,55 @@ def logits(scores: dict[str, float], impulsiveness: float, calibration: Calibrat
     return out
 
 
+def verdict(scores: dict[str, float], impulsiveness: float, calibration: Calibration = CALIBRATION,
+            decision_probability: float = DECISION_PROBABILITY) -> tuple[str, float, dict[str, float], tuple]:
+    """(answer, its probability, every answer's probability, the candidates) from each defect
+    family's score (by family name) and the signal's impulsiveness.  The answer is a label (outer
+    race, inner race, ball, healthy) or ``undetermined`` when no label is ``decision_probability``
+    probable; the candidates are the labels at least CANDIDATE_PROBABILITY probable, most first."""
+    values = logits(scores, impulsiveness, calibration)
+    top = max(values.values())
+    weights = {DEFECT_FAMILIES.get(name, name): math.exp(value - top) for name, value in values.items()}
+    total = sum(weights.values())
+    probabilities = {label: w / total for label, w in weights.items()}
+    ranked = sorted(probabilities, key=probabilities.get, reverse=True)
+    best = ranked[0]
+    candidates = tuple(label for label in ranked if probabilities[label] >= CANDIDATE_PROBABILITY)
+    if probabilities[best] < decision_probability:
+        return "undetermined", probabilities[best], probabilities, candidates
+    return best, probabilities[best], probabilities, (best,)
+
+
 def diagnose(results: list[FamilyResult], calibration: Calibration = CALIBRATION,
              decision_probability: float = DECISION_PROBABILITY, impulsiveness: float = 0.0) -> Diagnosis:
     """The probabilities of outer race, inner race, ball and healthy, and the verdict.
 
     Each defect family's evidence is its lines (:attr:`FamilyResult.score`, after attribution);
     healthy is the answer when no family has enough of it and the signal is not impulsive
-    (``impulsiveness``: its largest spectral kurtosis, 0 for Gaussian noise).  A softmax over the calibrated logits
-    gives probabilities whose confidence means what it says on the calibration set
-    (docs/validation.md).  When the most probable answer is less probable than
+    (``impulsiveness``: its largest spectral kurtosis, 0 for Gaussian noise).  A softmax over the
+    calibrated logits (:func:`verdict`) gives probabilities whose confidence means what it says on
+    the calibration set (docs/validation.md).  When the most probable answer is less probable than
     ``decision_probability``, the verdict is ``undetermined``, naming the candidates.
     """
     defect = [r for r in results if r.name in DEFECT_FAMILIES and r.resolvable]
     unresolved = [r.name for r in results if r.name in DEFECT_FAMILIES and not r.resolvable]
     short = f"; {', '.join(unresolved)} not searched: the record is too short for them" if unresolved else ""
-    values = logits({r.name: r.score for r in defect}, impulsiveness, calibration)
-    top = max(values.values())
-    weights = {name: math.exp(value - top) for name, value in values.items()}
-    total = sum(weights.values())
-    probabilities = {DEFECT_FAMILIES.get(name, name): round(w / total, 4) for name, w in weights.items()}
-    ranked = sorted(values, key=values.get, reverse=True)
-    best = ranked[0]
-    confidence = round(weights[best] / total, 3)
+    answer, confidence, exact, candidates = verdict({r.name: r.score for r in defect}, impulsiveness, calibration,
+                                                    decision_probability)
+    probabilities = {label: round(p, 4) for label, p in exact.items()}
+    confidence = round(confidence, 3)
     strongest = max(defect, key=lambda r: r.score)
-    if confidence < decision_probability:
-        candidates = tuple(DEFECT_FAMILIES.get(name, name) for name in ranked
-                           if weights[name] / total >= CANDIDATE_PROBABILITY)
+    if answer == "undetermined":
         odds = ", ".join(f"{label} {probabilities[label]:.2f}" for label in candidates)
         return Diagnosis("undetermined", None, confidence,
                          f"the evidence does not separate {' from '.join(candidates) if len(candidates) == 2 else 'the answers'} "
                          f"({odds}); the strongest family, {strongest.name}: {_family_words(strongest)}{short}",
                          probabilities, candidates)
-    if best == "healthy":
+    if answer == "healthy":
         return Diagnosis("healthy", None, confidence,
                          f"no defect family's lines outweigh a healthy bearing's: the strongest, {strongest.name} "
                          f"({_family_words(strongest)}), has probability "
-                         f"{probabilities[DEFECT_FAMILIES[strongest.name]]:.2f}{short}", probabilities, ("healthy",))
-    family = next(r for r in defect if r.name == best)
-    return Diagnosis(DEFECT_FAMILIES[best], best, confidence, f"{best}: {_family_words(family)}{short}",
-                     probabilities, (DEFECT_FAMILIES[best],))
+                         f"{probabilities[DEFECT_FAMILIES[strongest.name]]:.2f}{short}", probabilities, candidates)
+    family = next(r for r in defect if DEFECT_FAMILIES[r.name] == answer)
+    return Diagnosis(answer, family.name, confidence, f"{family.name}: {_family_words(family)}{short}",
+                     probabilities, candidates)

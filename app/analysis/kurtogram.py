@@ -49,50 +49,36 @@ def _spectral_kurtosis(bands: np.ndarray) -> np.ndarray:
     return np.divide(fourth, mean * mean, out=np.full(mean.shape, 2.0), where=mean > 0) - 2.0
 
 
-def _bands(spectrum: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
-    """SK and energy of each of ``n_bands`` equal bands of a one-sided spectrum.
+def _band_kurtosis(spectrum: np.ndarray, n_bands: int) -> np.ndarray:
+    """SK of each of ``n_bands`` equal bands of a one-sided spectrum.
 
     The bands of one width (the rounded edges give at most two) are transformed together, one
     inverse FFT per width instead of one per band: a job's analysis made 440 of these calls."""
     edges = np.linspace(0, spectrum.size, n_bands + 1).round().astype(int)
     widths = np.diff(edges)
-    sk, energy = np.zeros(n_bands), np.zeros(n_bands)
+    sk = np.zeros(n_bands)
     for width in np.unique(widths[widths > 0]):
         which = np.flatnonzero(widths == width)
-        parts = spectrum[edges[which, None] + np.arange(width)]
-        sk[which] = _spectral_kurtosis(parts)
-        energy[which] = np.einsum("ij,ij->i", parts.real, parts.real) + np.einsum("ij,ij->i", parts.imag, parts.imag)
-    return sk, energy
+        sk[which] = _spectral_kurtosis(spectrum[edges[which, None] + np.arange(width)])
+    return sk
 
 
-def _with_noise_floor(sk, energy, n_bins, noise_power_per_bin):
-    """SK as a sensor with that white noise floor would measure it: Gaussian noise of power N
-    added to a band of power P scales the SK by (P / (P + N))^2."""
-    noise = noise_power_per_bin * n_bins
-    return sk * (energy / (energy + noise)) ** 2 if noise > 0 else sk
-
-
-def band_kurtosis(x: np.ndarray, fs: float, band: tuple[float, float], noise_floor: float = 0.0) -> float:
+def band_kurtosis(x: np.ndarray, fs: float, band: tuple[float, float]) -> float:
     """Spectral kurtosis of ``x`` in one band (Hz), as the kurtogram computes it."""
     x = np.asarray(x, dtype=float)
     spectrum = np.fft.rfft(x - x.mean())
     freqs = np.fft.rfftfreq(x.size, 1 / fs)
     part = spectrum[(freqs >= band[0]) & (freqs < band[1])]
-    sk = float(_spectral_kurtosis(part))
-    return float(_with_noise_floor(sk, np.vdot(part, part).real, part.size, noise_floor**2 * x.size))
+    return float(_spectral_kurtosis(part))
 
 
 def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
-                   noise_floor: float = 0.0, usable_fraction: float = 0.8,
+                   usable_fraction: float = 0.8,
                    min_bandwidth: float = 0.0, checkpoint: Callable[[], None] | None = None) -> Kurtogram:
     """Kurtogram of ``x`` (sample rate ``fs`` Hz) down to bands of fs / 2^(max_level + 1).
 
     ``max_level`` defaults to what keeps at least 256 samples in the narrowest band's envelope
-    (at most 7).  ``noise_floor`` is the RMS of the white noise a sensor adds (units of ``x``):
-    the SK of each band is the one it would have with that noise.  A measurement always has such
-    a floor, and near-empty bands then show SK near 0; a noise-free simulation has none, and its
-    near-empty bands hold round-off and the contact's tiny kinks, whose large SK means nothing.
-    Only bands below ``usable_fraction`` of the Nyquist frequency are candidates: above it lies
+    (at most 7).  Only bands below ``usable_fraction`` of the Nyquist frequency are candidates: above it lies
     the anti-aliasing filter's transition band (the engine's filter is flat to 0.8 x fs/2, as a
     DAQ's), whose content is attenuated and not to be trusted.  Bands narrower than
     ``min_bandwidth`` (Hz) are not candidates either: a band must be wider than twice the highest
@@ -103,7 +89,6 @@ def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
     if max_level is None:
         max_level = int(min(7, max(1, math.floor(math.log2(x.size / 2 / 256)))))
     spectrum = np.fft.rfft(x - x.mean())[:-1]  # the Nyquist bin ends the last band
-    noise_per_bin = noise_floor**2 * x.size  # E|X_k|^2 of white noise of that RMS
     levels, rows = [], []
     for k in range(max_level + 1):
         if checkpoint is not None:
@@ -113,9 +98,8 @@ def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
                 continue
             if k == max_level and n_bands != 2**k:
                 continue
-            sk, energy = _bands(spectrum, n_bands)
             levels.append(round(level, 1))
-            rows.append(_with_noise_floor(sk, energy, spectrum.size / n_bands, noise_per_bin))
+            rows.append(_band_kurtosis(spectrum, n_bands))
     usable = usable_fraction * fs / 2
     candidates = [np.where((np.linspace(0, fs / 2, row.size + 1)[1:] <= usable * (1 + 1e-9))
                            & (fs / 2 / row.size >= min_bandwidth), row, -np.inf) for row in rows]

@@ -6,8 +6,9 @@ The public names below are resolved on first use (PEP 562): importing ``app.scen
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING
+
+from app.core.lazy import export_lazily
 
 if TYPE_CHECKING:  # what the names are, for readers and type checkers
     from app.scenario.catalog import BEARING_CATALOG, CatalogBearing, lookup_bearing
@@ -21,35 +22,4 @@ _SOURCES = {
                             "SimulationSettings", "Slip", "load_scenario"),
     "app.scenario.rig": ("Controller", "Drive", "Loading"),
 }
-_LAZY = {name: module for module, names in _SOURCES.items() for name in names}
-
-__all__ = [
-    "BEARING_CATALOG",
-    "BallDefect",
-    "Controller",
-    "Drive",
-    "Loading",
-    "Bearing",
-    "Body",
-    "CatalogBearing",
-    "Noise",
-    "Operation",
-    "RaceDefect",
-    "Scenario",
-    "SimulationSettings",
-    "Slip",
-    "load_scenario",
-    "lookup_bearing",
-]
-
-
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+export_lazily(__name__, _SOURCES)
