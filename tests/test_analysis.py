@@ -175,9 +175,7 @@ def test_an_outer_race_fault_in_noise_is_not_called_healthy(snr):
 
 
 def test_a_strong_discrete_tone_is_separated_before_the_envelope():
-    # At 20 dB: at 10 dB a 2 s record's BPFI lines stand 1-3 sigma each, none detected alone
-    # (docs/validation.md, "What it still misses").
-    result = simulated("inner", "6205", 29.95, noise=20.0)
+    result = simulated("inner", "6205", 29.95, noise=10.0)
     x = result["acc_sensor"].astype(float)
     t = result["time"]
     masked = x + 5 * np.std(x) * np.sin(2 * np.pi * 23.3 * 29.95 * t)

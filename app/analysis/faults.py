@@ -41,8 +41,9 @@ class Line:
     the chance that the largest of the window's bins of a line-free averaged spectrum stands as
     high over the local floor.  It is a ratio of powers of the signal, so the same for the signal
     in g or in m/s^2.
-    ``detected`` is the verdict after attribution: a spectral line explained better by another
-    family's line (``shared_with``) is that family's evidence, not this one's.
+    ``counted`` is whether it is evidence at all: at least COUNT_SIGMA, and not explained better
+    by another family's line (``shared_with``), which it is then that family's evidence;
+    ``detected``, whether it is also a line on its own (DETECTION_SIGMA), as reports show them.
     """
 
     order: int
@@ -54,12 +55,14 @@ class Line:
     detected: bool
     significance: float = 0.0
     shared_with: str | None = None
+    counted: bool = False
 
     @property
     def evidence(self) -> float:
-        """ln(1 + significance) of a detected line, else 0: a clear line counts, a towering one
-        (a noise-free simulation's, a large spall's) not a hundred times as much."""
-        return math.log1p(self.significance) if self.detected and self.significance > 0 else 0.0
+        """ln(1 + significance - COUNT_SIGMA) of a counted line, else 0: a family's weak lines add
+        up (each alone may be noise, five of them at 2 sigma are not), a clear line counts, a
+        towering one (a noise-free simulation's, a large spall's) not a hundred times as much."""
+        return math.log1p(max(self.significance - COUNT_SIGMA, 0.0)) if self.counted else 0.0
 
 
 def _line_weight(line: Line) -> float:
@@ -74,6 +77,7 @@ RELATIVE_FLOOR_DB = 30.0
 COMB_ORDERS = 3  # sidebands of a modulation comb that claim their lines (searched: the first only)
 SHAFT_ORDERS = 1  # shaft-rate sidebands every family's comb may carry (a load zone, a run-out)
 DETECTION_SIGMA = 3.0  # a line is detected where noise would reach it as rarely as a 3-sigma excursion
+COUNT_SIGMA = 1.0  # a line this significant counts as evidence, with the family's others
 EFFECTIVE_SEGMENTS = 0.9  # independent averages per half-overlapping Hann segment (Welch, 1967)
 
 
@@ -100,7 +104,7 @@ class FamilyResult:
 
     @property
     def strongest(self) -> float:
-        return max((line.amplitude for line in self.lines if line.detected), default=0.0)
+        return max((line.amplitude for line in self.lines if line.counted), default=0.0)
 
     @property
     def harmonics(self) -> list[Line]:
@@ -177,14 +181,14 @@ def _significance(relative: float, dof: float, bins: int) -> float:
     return float(math.sqrt(2.0) * erfcinv(2.0 * chance)) if chance < 0.5 else 0.0
 
 
-def _search(freqs, power, target, tolerance, resolution, floor_width, threshold, dof, median_of_mean
-            ) -> tuple[float, float, float, float, bool]:
-    """(found, amplitude, ratio_db, significance, detected) of the line nearest ``target``;
+def _search(freqs, power, target, tolerance, resolution, floor_width, dof, median_of_mean
+            ) -> tuple[float, float, float, float]:
+    """(found, amplitude, ratio_db, significance) of the line nearest ``target``;
     ``median_of_mean``: the median of a noise bin over its mean."""
     half_width = max(tolerance * target, 1.0 * resolution)
     lo, hi = np.searchsorted(freqs, (target - half_width, target + half_width + 1e-9 * target))
     if hi <= lo:
-        return target, 0.0, 0.0, 0.0, False
+        return target, 0.0, 0.0, 0.0
     i = lo + int(np.argmax(power[lo:hi]))
     # The local floor: a window floor_width to either side, the search window left out; its median
     # over a noise bin's median-to-mean ratio is the noise's mean power there.
@@ -193,10 +197,9 @@ def _search(freqs, power, target, tolerance, resolution, floor_width, threshold,
     around = np.concatenate([power[a:lo], power[hi:b]])
     median = float(np.median(around)) if around.size >= 8 else 0.0
     if median <= 0 or power[i] <= 0:
-        return float(freqs[i]), float(np.sqrt(max(power[i], 0.0))), 0.0, 0.0, False
+        return float(freqs[i]), float(np.sqrt(max(power[i], 0.0))), 0.0, 0.0
     significance = _significance(power[i] * median_of_mean / median, dof, hi - lo)
-    return (float(freqs[i]), float(np.sqrt(power[i])), float(10 * np.log10(power[i] / median)), significance,
-            bool(significance >= threshold))
+    return float(freqs[i]), float(np.sqrt(power[i])), float(10 * np.log10(power[i] / median)), significance
 
 
 def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[FamilySpec],
@@ -241,23 +244,25 @@ def evaluate_families(freqs: np.ndarray, spectrum: np.ndarray, families: list[Fa
                 target = k * spec.base + offset * spec.sideband
                 if target <= 0 or target > nyquist:
                     continue
-                found, amplitude, ratio, significance, detected = _search(
-                    freqs, power, target, tolerance, resolution, floor_width, threshold, dof, median_of_mean)
-                result.lines.append(Line(k, offset, target, found, amplitude, ratio, detected, significance))
+                found, amplitude, ratio, significance = _search(
+                    freqs, power, target, tolerance, resolution, floor_width, dof, median_of_mean)
+                result.lines.append(Line(k, offset, target, found, amplitude, ratio, False, significance,
+                                         counted=significance >= min(COUNT_SIGMA, threshold)))
         results.append(result)
     _attribute(results, tolerance, resolution)
     _relative_floor(results, relative_floor_db)
     for result in results:  # a sideband needs its carrier
-        carriers = {line.order for line in result.harmonics if line.detected}
+        carriers = {line.order for line in result.harmonics if line.counted}
         for line in result.lines:
             if line.offset and line.order not in carriers:
-                line.detected = False
+                line.counted = False
+            line.detected = line.counted and line.significance >= threshold
     return results
 
 
 def _attribute(results: list[FamilyResult], tolerance: float, resolution: float) -> None:
-    """Each detected spectral line to the family whose line explains it best (see above)."""
-    candidates = [(rank, r.name, line) for rank, r in enumerate(results) for line in r.lines if line.detected]
+    """Each counted spectral line to the family whose line explains it best (see above)."""
+    candidates = [(rank, r.name, line) for rank, r in enumerate(results) for line in r.lines if line.counted]
 
     def misfit(entry):
         # A defect family before the others (BSF, FTF, shaft only describe), then the closest match,
@@ -268,11 +273,11 @@ def _attribute(results: list[FamilyResult], tolerance: float, resolution: float)
 
     for entry in candidates:
         _, name, line = entry
-        rivals = [other for other in candidates if other[2] is not line and other[2].detected
+        rivals = [other for other in candidates if other[2] is not line and other[2].counted
                   and abs(other[2].found - line.found) <= max(tolerance * line.found, 1.5 * resolution)]
         best = min(rivals + [entry], key=misfit)
         if best is not entry:
-            line.detected, line.shared_with = False, best[1]
+            line.counted, line.shared_with = False, best[1]
             continue
         # A defect family's line that a stronger defect family's comb explains better.
         if name in DEFECT_FAMILIES:
@@ -280,17 +285,17 @@ def _attribute(results: list[FamilyResult], tolerance: float, resolution: float)
             for other in results:
                 if other.name in DEFECT_FAMILIES and other.name != name and other.strongest > line.amplitude \
                         and other.comb_misfit(line.found) < own:
-                    line.detected, line.shared_with = False, other.name
+                    line.counted, line.shared_with = False, other.name
                     break
 
 
 def _relative_floor(results: list[FamilyResult], relative_floor_db: float) -> None:
     strongest = max((line.amplitude for r in results if r.name in DEFECT_FAMILIES for line in r.lines
-                     if line.detected), default=0.0)
+                     if line.counted), default=0.0)
     for r in results:
         for line in r.lines:
-            if line.detected and line.amplitude < strongest * 10 ** (-relative_floor_db / 20):
-                line.detected = False
+            if line.counted and line.amplitude < strongest * 10 ** (-relative_floor_db / 20):
+                line.counted = False
 
 
 @dataclass(frozen=True)
@@ -309,7 +314,7 @@ class Calibration:
 
 # benchmarks/real_recordings.py --calibrate (19 CWRU records and 160 simulated signals of
 # benchmarks/diagnosis_eval.py --per-cell 4 --seed 3; docs/validation.md, "Calibration")
-CALIBRATION = Calibration(score_weight=4.147, healthy_logit=3.55, impulsiveness_weight=2.317)
+CALIBRATION = Calibration(score_weight=5.328, healthy_logit=4.235, impulsiveness_weight=2.231)
 # Below this probability the most probable answer is not given: the diagnosis is "undetermined",
 # with the answers still in question.
 DECISION_PROBABILITY = 0.6
