@@ -171,7 +171,7 @@ def test_an_outer_race_fault_in_noise_is_not_called_healthy(snr):
     # Kurtosis falls with noise while the envelope lines remain: the diagnosis follows the lines.
     a = example_analysis("cwru_like_outer", snr_db=snr, channels=["acc_sensor"])
     assert a.diagnosis.label == "outer race", a.diagnosis
-    assert a.diagnosis.probabilities["healthy"] < 0.25
+    assert a.diagnosis.probabilities["healthy"] < 0.1
 
 
 def test_a_strong_discrete_tone_is_separated_before_the_envelope():
