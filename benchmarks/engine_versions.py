@@ -35,6 +35,14 @@ SCENARIOS = {
         "defects": [{"location": "outer", "width": 0.0001778, "length": 0.0003, "depth": 0.000279}],
         "operation": {"mode": "bench", "start": "steady", "speed_hz": 29.95, "load_n": -2000},
         "drive": {"preset": "servo"}, "loading": {"preset": "servo"}, "simulation": {"sample_rate": 12000}},
+    # Every record row: the RK4 kernel, the drive's and loading's channels and a ball's.
+    "rk4, bench, ball spall, every channel, 50 kHz": {
+        "defects": [{"location": "ball"}], "operation": {"mode": "bench", "start": "steady"},
+        "outputs": ["acc_sensor", "fx", "fy", "xs", "yb", "omega", "load", "motor_current", "motor_voltage",
+                    "motor_speed", "shaft_torque", "speed_command", "valve_current", "valve_flow",
+                    "cylinder_pressure", "piston_position", "piston_velocity", "load_command",
+                    "ball_release_1", "ball_force_1"],
+        "simulation": {"integrator": "rk4"}},
 }
 
 TIMER = """

@@ -18,7 +18,8 @@ import time
 import numpy as np
 from numba import njit
 
-from app.engine.exponential import M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2, add_forcing, product, remainder
+from app.engine.exponential import add_forcing, product, remainder
+from app.engine.layout import M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2
 from app.engine.kernel import (
     contact_forces_at, derivatives_inline, forces_and_rig, new_aux, profile_value, record_sample,
 )

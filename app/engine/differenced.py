@@ -9,11 +9,13 @@ make which channel; ``app.engine.decimation.DifferencedChannels`` forms and filt
 
 import numpy as np
 
+from app.engine.layout import DISPLACEMENT_NAMES, RECORD_ROWS
 from app.engine.model import P_G, P_KS, P_MS, P_RS, BearingModel
 
-# Record rows the differenced channels are formed from: load, then xs, ys, xp, yp, yb.
-DIFFERENCE_ROWS = np.array([1, 7, 8, 9, 10, 11])
-LOAD, XS, YS, XP, YP, YB = range(6)
+# Record rows the differenced channels are formed from, and their positions in it.
+DIFFERENCE_CHANNELS = ("load", *DISPLACEMENT_NAMES)
+DIFFERENCE_ROWS = np.array([RECORD_ROWS[name] for name in DIFFERENCE_CHANNELS])
+LOAD, XS, YS, XP, YP, YB = range(len(DIFFERENCE_CHANNELS))
 DIFFERENCED = ("acc_x", "acc_y", "acc_pedestal_x", "acc_pedestal_y", "acc_sensor", "fx", "fy")
 # The differences see the state's rounding, eps |x| / h^2 in m/s^2: at most this much.
 ROUNDING = np.finfo(float).eps

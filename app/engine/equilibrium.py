@@ -5,7 +5,11 @@ import math
 import numpy as np
 from scipy.optimize import root
 
-from app.engine.kernel import N_STATE, N_STATE_BENCH, contact_forces, friction_sign
+from app.engine.kernel import contact_forces, friction_sign
+from app.engine.layout import (
+    N_STATE, N_STATE_BENCH, S_CURRENT, S_FLOW, S_LOAD_I, S_MOTOR_SPEED, S_PISTON, S_PRESSURE, S_SHAFT_SPEED,
+    S_SPEED_I, S_THETA, S_TWIST, S_XP, S_XS, S_YB, S_YP, S_YS,
+)
 from app.engine.model import (
     C_GAIN, C_LIMIT, C_TI, P_G, P_KB, P_KP, P_KR, P_KS, P_MP, P_MR, P_MS, Q_AP, Q_CM, Q_KC, Q_KE,
     Q_KENV, Q_KF, Q_KSHAFT, Q_KSV, Q_KT, Q_LOAD_PID, Q_MU, Q_PITCH_RADIUS, Q_POSITION_LOOP,
@@ -60,8 +64,8 @@ def static_equilibrium(model: BearingModel, load: float, offsets, cos_off, sin_o
     u, v = solution.x / scale
     xs, ys, xp, yp = displacements(u, v)
     y = np.zeros(N_STATE)
-    y[:5] = xs, ys, xp, yp, yp - mr * g / kr
-    y[10] = theta_s
+    y[[S_XS, S_YS, S_XP, S_YP, S_YB]] = xs, ys, xp, yp, yp - mr * g / kr
+    y[S_THETA] = theta_s
     return y
 
 
@@ -78,7 +82,7 @@ def steady_load(model: BearingModel, command: float) -> float:
 
 
 def rig_steady_state(model: BearingModel, omega: float, load: float, contact_force: float) -> np.ndarray:
-    """Drive and loading states (``y[11:24]``) holding ``omega`` (rad/s) and ``load`` (N) at rest.
+    """Drive and loading states (``y[N_STATE:N_STATE_BENCH]``) holding ``omega`` (rad/s) and ``load`` (N) at rest.
 
     ``load`` is the load the loop holds (:func:`steady_load`).  Motor and bearing side turn
     together (no twist rate); the shaft carries the load and friction torques; the piston has
@@ -86,18 +90,18 @@ def rig_steady_state(model: BearingModel, omega: float, load: float, contact_for
     needs, at zero error.
     """
     q = model.rig
-    s = np.zeros(N_STATE_BENCH - N_STATE)
+    y = np.zeros(N_STATE_BENCH)
     torque = (q[Q_TL] + q[Q_MU] * contact_force * q[Q_PITCH_RADIUS]) * friction_sign(omega)
     current = (q[Q_CM] * omega + torque) / q[Q_KT]
     voltage = q[Q_R] * current + q[Q_KE] * omega
-    s[0], s[1], s[2], s[3] = current, omega, torque / q[Q_KSHAFT], omega
-    s[4] = _integral_for(voltage, q, Q_SPEED_PID)
+    y[[S_CURRENT, S_MOTOR_SPEED, S_TWIST, S_SHAFT_SPEED]] = current, omega, torque / q[Q_KSHAFT], omega
+    y[S_SPEED_I] = _integral_for(voltage, q, Q_SPEED_PID)
     piston = load / q[Q_KENV]
     pressure = load / q[Q_AP]
     flow = q[Q_KC] * pressure
-    s[6], s[8], s[9] = flow, pressure, piston
-    s[11] = _integral_for(flow / q[Q_KSV] / q[Q_KF], q, Q_LOAD_PID)
-    return s
+    y[[S_FLOW, S_PRESSURE, S_PISTON]] = flow, pressure, piston
+    y[S_LOAD_I] = _integral_for(flow / q[Q_KSV] / q[Q_KF], q, Q_LOAD_PID)
+    return y[N_STATE:]
 
 
 def _integral_for(output: float, q: np.ndarray, c: int) -> float:

@@ -32,19 +32,18 @@ import numpy as np
 from numba import njit
 
 from app.engine.edges import edge_clearance, first_edge
+from app.engine.layout import (
+    BALL_FORCE, BALL_RELEASE, HORIZONTAL, HORIZONTAL_AT, M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2, REST_AT, TORSION,
+    TORSION_AT, VERTICAL, VERTICAL_AT, JUMP_AFTER, JUMP_BEFORE, JUMP_CARRIED, N_BEARING, N_DISPLACEMENTS, N_STATE, N_STATE_BENCH,
+    S_THETA, S_VXP, S_VXS, S_VYB, S_VYP, S_VYS, S_XP, S_XS, S_YP, S_YS, WORK_F, WORK_FULL_DECAY, WORK_HALF_DECAY,
+    WORK_K2, WORK_K3, WORK_K4, WORK_N1, WORK_N2, WORK_N3, WORK_N4, WORK_SPAN_K1, WORK_SPAN_STAGE, WORK_STAGE_A,
+)
 from app.engine.kernel import (
-    N_STATE, N_STATE_BENCH, STATUS_OK, derivatives, derivatives_inline, forces_and_rig, load_spring_force,
+    STATUS_OK, derivatives, derivatives_inline, forces_and_rig, load_spring_force,
     profile_value, record_sample, rk4_stages, state_status, update_slip,
 )
 from app.engine.model import P_BENCH, P_G, P_MAX_DISPLACEMENT, P_SLIP_MODE, SLIP_OFF
-from app.engine.splitting import (
-    HORIZONTAL, HORIZONTAL_AT, N_BEARING, REST_AT, TORSION, TORSION_AT, VERTICAL, VERTICAL_AT,
-)
-
-# Rows of the operator arrays (see splitting.ExponentialOperators).
-M_E, M_E2 = 0, 1
-M_P2, M_B1, M_B2, M_B4, M_C1 = 0, 1, 2, 3, 4
-FIRST_FORCED = 5  # N is zero in the displacement rows 0-4
+FIRST_FORCED = N_DISPLACEMENTS  # N is zero in the displacement rows
 EDGE_GAP = 1e-6  # of h: how far before and after its edge a piece ends and the next begins
 ZERO = np.zeros(N_STATE_BENCH)  # the base of a product (add_block)
 
@@ -123,15 +122,15 @@ def remainder(dydt, y, fx, fy, load, p, L, contact, out):
     division is left here); N is zero in the displacement rows.
     """
     g = p[P_G]
-    rx = fx - contact[0] * (y[0] - y[2])
-    ry = fy - contact[1] * (y[1] - y[3])
+    rx = fx - contact[0] * (y[S_XS] - y[S_XP])
+    ry = fy - contact[1] * (y[S_YS] - y[S_YP])
     for r in range(FIRST_FORCED):
         out[r] = 0.0
-    out[5] = -rx * contact[2]
-    out[6] = (load - ry) * contact[2] - g
-    out[7] = rx * contact[3]
-    out[8] = ry * contact[3] - g
-    out[9] = -g
+    out[S_VXS] = -rx * contact[2]
+    out[S_VYS] = (load - ry) * contact[2] - g
+    out[S_VXP] = rx * contact[3]
+    out[S_VYP] = ry * contact[3] - g
+    out[S_VYB] = -g
     for r in range(N_BEARING, y.size):
         out[r] = dydt[r]
     if y.size == N_STATE_BENCH:  # L is zero outside its blocks
@@ -142,7 +141,7 @@ def remainder(dydt, y, fx, fy, load, p, L, contact, out):
 def rk4_span(t, length, rk4_step, y, work, p, q, speed_t, speed_v, load_t, load_v, race, balldef, offsets,
              cos_off, sin_off, release, force, aux):
     """Advance ``y`` from t by ``length`` s in equal RK4 steps of at most ``rk4_step``."""
-    k1, k2, k3, k4, tmp = work[1], work[2], work[3], work[4], work[5]
+    k1, k2, k3, k4, tmp = work[WORK_SPAN_K1], work[WORK_K2], work[WORK_K3], work[WORK_K4], work[WORK_SPAN_STAGE]
     m = int(math.ceil(length / rk4_step))
     for k in range(m):
         sub = length / m
@@ -173,14 +172,14 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, r
     times the jump, in band (7 % RMS for a ball spall at 20 us).  Instead the sample whose cell
     (t_i +- h/2) holds the jump records the cell's average (the rows where ``averaged`` is 1: the
     anti-aliased channels): sample i now if the jump is in its cell, else sample i + 1, through
-    ``jumps[0]``, which the caller adds when it records that sample.
+    ``jumps[JUMP_CARRIED]``, which the caller adds when it records that sample.
     """
-    k1, tmp = work[1], work[5]
+    k1, tmp = work[WORK_SPAN_K1], work[WORK_SPAN_STAGE]
     gap = EDGE_GAP * h
     done = 0.0
     while done < h:
         rest = h - done
-        fraction = first_edge(y[10], f[10] * rest, p, race, balldef, offsets, base)
+        fraction = first_edge(y[S_THETA], f[S_THETA] * rest, p, race, balldef, offsets, base)
         # Up to just before the edge (every stage on the near side), then one step of 2 gap
         # across it, whose error is of the order of gap times the jump.
         piece = rest if fraction > 1.0 else max(0.0, min(rest, fraction * rest) - gap)
@@ -197,23 +196,23 @@ def edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, r
         # just after.
         for c in range(y.size):
             tmp[c] = y[c]
-        tmp[10] -= 2.0 * gap * f[10]
+        tmp[S_THETA] -= 2.0 * gap * f[S_THETA]
         fx, fy, load, omega = derivatives(t + done, tmp, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1, aux)
-        record_sample(jumps, 1, columns, tmp, k1, fx, fy, load, omega, aux, release, force, rig_rows)
+        record_sample(jumps, JUMP_BEFORE, columns, tmp, k1, fx, fy, load, omega, aux, release, force, rig_rows)
         # A ball that has entered or left the load zone takes its new slip offset here.
         load_now = load_spring_force(y, q) if p[P_BENCH] > 0.0 else profile_value(t + done, load_t, load_v)
-        update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+        update_slip(y[S_THETA], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t + done, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, f, aux)
-        record_sample(jumps, 2, columns, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
+        record_sample(jumps, JUMP_AFTER, columns, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
         at = done / h - EDGE_GAP  # the edge, as a fraction of the step
         for r in range(averaged.size):
-            jump = averaged[r] * (jumps[2, r] - jumps[1, r])
+            jump = averaged[r] * (jumps[JUMP_AFTER, r] - jumps[JUMP_BEFORE, r])
             if at < 0.5:
                 record[i, r] += (0.5 - at) * jump
             else:
-                jumps[0, r] -= (at - 0.5) * jump
+                jumps[JUMP_CARRIED, r] -= (at - 0.5) * jump
 
 
 # nogil: heartbeat threads run meanwhile.  fastmath without nnan and ninf, which would let LLVM
@@ -228,13 +227,13 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
     (as a [1, PACKED] array), ``state_ops`` and ``forcing_ops`` and the ``contact`` of
     ``splitting.ExponentialOperators``."""
     n = y.size
-    f, n1, n2, n3, n4 = work[0], work[1], work[2], work[3], work[4]
-    ey, w = work[5], work[9]  # e^{hL/2} y for a and b (work[6], work[7]), e^{hL} y for c (work[8]) and y'
-    release, force = ball_work[0], ball_work[1]
+    f, n1, n2, n3, n4 = work[WORK_F], work[WORK_N1], work[WORK_N2], work[WORK_N3], work[WORK_N4]
+    ey, w = work[WORK_HALF_DECAY], work[WORK_FULL_DECAY]  # e^{hL/2} y for a and b, e^{hL} y for c and y'
+    release, force = ball_work[BALL_RELEASE], ball_work[BALL_FORCE]
     bench = p[P_BENCH] > 0.0
     limit = p[P_MAX_DISPLACEMENT]
     half = 0.5 * h
-    pending = True  # a correction may be waiting from the previous chunk (jumps[0] is zero if not)
+    pending = True  # a correction may be waiting from the previous chunk (zero if not)
     # No edge lies within ``clearance`` of shaft angle ``clear_from``, and there a ball is on a
     # defect if ``engaged`` (edges.edge_clearance); with slip the offsets move, and every step is
     # checked.  A step in the clear with no ball on a defect leaves the defects out of its
@@ -244,8 +243,8 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
     for i in range(n_steps):
         t = (step0 + i) * h
         load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
-        update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
-        cleared = abs(y[10] - clear_from) < clearance
+        update_slip(y[S_THETA], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+        cleared = abs(y[S_THETA] - clear_from) < clearance
         on_race, on_ball = race.shape[0], balldef.shape[0]
         if cleared and not engaged:
             on_race, on_ball = 0, 0
@@ -255,16 +254,16 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
         record_sample(record, i, columns, y, f, fx, fy, load, omega, aux, release, force, rig_rows)
         if pending:  # a jump in this sample's cell, located in the step before (edge_step)
             for r in range(averaged.size):
-                record[i, r] += jumps[0, r]
-                jumps[0, r] = 0.0
+                record[i, r] += jumps[JUMP_CARRIED, r]
+                jumps[JUMP_CARRIED, r] = 0.0
             pending = False
-        advance = f[10] * h
-        if cleared and abs(y[10] - clear_from) + abs(advance) < clearance:
+        advance = f[S_THETA] * h
+        if cleared and abs(y[S_THETA] - clear_from) + abs(advance) < clearance:
             pass
-        elif first_edge(y[10], advance, p, race, balldef, offsets, base) > 1.0:
+        elif first_edge(y[S_THETA], advance, p, race, balldef, offsets, base) > 1.0:
             if fixed_offsets:
-                clear_from = y[10]
-                clearance, engaged = edge_clearance(y[10], p, race, balldef, offsets)
+                clear_from = y[S_THETA]
+                clearance, engaged = edge_clearance(y[S_THETA], p, race, balldef, offsets)
         else:
             clearance = -1.0
             edge_step(t, h, i, rk4_step, y, f, work, jumps, averaged, record, columns, rig_rows, p, q, speed_t,
@@ -281,9 +280,9 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
         # The three later stages in a loop: one copy of the right-hand side in the compiled
         # kernel instead of three, for a shorter first compilation.
         for stage in range(3):
-            x = work[6 + stage]  # a, b, c; their N go to n2, n3, n4
+            x = work[WORK_STAGE_A + stage]  # a, b, c; their N go to n2, n3, n4
             if stage < 2:
-                add_forcing(forcing_ops, M_P2, work[1 + stage], ey, x, 1.0)
+                add_forcing(forcing_ops, M_P2, work[WORK_N1 + stage], ey, x, 1.0)
             else:
                 product(state_ops, M_E, y, w)  # e^{hL} y, for c and for y'
                 add_forcing(forcing_ops, M_C1, n1, w, x, 1.0)
@@ -291,7 +290,7 @@ def integrate_chunk_exponential(y, step0, n_steps, h, p, q, speed_t, speed_v, lo
             at = t + half if stage < 2 else t + h
             fx, fy, load, omega = forces_and_rig(at, x, p, q, speed_t, speed_v, load_t, load_v, active_race,
                                                  active_ball, offsets, cos_off, sin_off, release, force, f, aux)
-            remainder(f, x, fx, fy, load, p, L, contact, work[2 + stage])
+            remainder(f, x, fx, fy, load, p, L, contact, work[WORK_N2 + stage])
 
         for k in range(FIRST_FORCED, n):
             n2[k] += n3[k]

@@ -56,7 +56,7 @@ def fault_frequencies(
     """
     if n_balls < 1 or ball_diameter <= 0 or pitch_diameter <= ball_diameter:
         raise ValueError("need n_balls >= 1 and 0 < ball_diameter < pitch_diameter")
-    r = ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))
+    r = diameter_ratio(ball_diameter, pitch_diameter, contact_angle_deg)
     ftf = shaft_hz / 2 * (1 - r)
     bsf = shaft_hz * pitch_diameter / (2 * ball_diameter) * (1 - r * r)
     return FaultFrequencies(
@@ -69,12 +69,17 @@ def fault_frequencies(
     )
 
 
+def diameter_ratio(ball_diameter: float, pitch_diameter: float, contact_angle_deg: float = 0.0) -> float:
+    """r = D_b / D_p cos(alpha), the ratio every characteristic frequency is a function of."""
+    return ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))
+
+
 def cage_ratio(ball_diameter: float, pitch_diameter: float, contact_angle_deg: float = 0.0) -> float:
     """omega_cage / omega_shaft = (1 - D_b/D_p cos alpha) / 2 (eq. 5)."""
-    return (1 - ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))) / 2
+    return (1 - diameter_ratio(ball_diameter, pitch_diameter, contact_angle_deg)) / 2
 
 
 def spin_ratio(ball_diameter: float, pitch_diameter: float, contact_angle_deg: float = 0.0) -> float:
     """omega_ball / omega_shaft = D_p/(2 D_b) (1 - (D_b/D_p cos alpha)^2) (eq. 16)."""
-    r = ball_diameter / pitch_diameter * math.cos(math.radians(contact_angle_deg))
+    r = diameter_ratio(ball_diameter, pitch_diameter, contact_angle_deg)
     return pitch_diameter / (2 * ball_diameter) * (1 - r * r)

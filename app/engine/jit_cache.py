@@ -14,13 +14,15 @@ import hashlib
 from pathlib import Path
 
 ENGINE = Path(__file__).parent
+# The kernels' record rows are generated from the channel list (``layout.RECORD_ROWS``).
+CHANNELS = ENGINE.parent / "scenario" / "channels.py"
 STAMP = "engine-sources.sha256"
 
 
 def sources_digest() -> str:
-    """SHA-256 over the names and contents of the engine's Python files."""
+    """SHA-256 over the names and contents of the engine's Python files and the channel list."""
     digest = hashlib.sha256()
-    for path in sorted(ENGINE.glob("*.py")):
+    for path in sorted(ENGINE.glob("*.py")) + [CHANNELS]:
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
 

@@ -2,15 +2,8 @@
 the DC drive and the electro-hydraulic loading (eq. 43-58), integrated together by one of the
 kernels (ETDRK4 by default, classical RK4 as the reference).
 
-State vector ``y`` (float64[N_STATE], or float64[N_STATE_BENCH] in bench mode):
-
-    0-4   x_s, y_s, x_p, y_p, y_b           displacements, m
-    5-9   their velocities                  m/s
-    10    theta_s, shaft angle              rad (cage and ball-spin angles are fixed multiples)
-    11-16 motor current A, motor speed rad/s, shaft twist rad, bearing-side speed rad/s,
-          speed controller integral and derivative-filter states
-    17-23 valve flow m^3/s and its rate, load pressure Pa, piston position m and velocity m/s,
-          load controller integral and derivative-filter states
+State vector ``y`` (float64[N_STATE], or float64[N_STATE_BENCH] in bench mode), the record's
+rows and every scratch slot: ``app.engine.layout``.
 
 In prescribed mode the speed and load are profiles of time; in bench mode they are the outputs of
 the drive (omega_s, state 14) and of the load spring (k (x_piston) + c v_piston), and the profiles
@@ -56,26 +49,22 @@ from app.engine.model import (
     Q_POSITION_PER_NEWTON, Q_R, Q_SPEED_PID, Q_TL, Q_VT, Q_WSV, Q_ZSV,
     C_GAIN, C_LIMIT, C_ND, C_OPEN, C_OPEN_OUTPUT, C_TD, C_TI,
 )
+from app.engine.layout import (
+    AUX_CAGE, AUX_CAGE_COS, AUX_CAGE_SIN, AUX_LOAD_COMMAND, AUX_SPEED_COMMAND, AUX_TORQUE, AUX_VALVE_CURRENT,
+    AUX_VOLTAGE, N_AUX, N_DISPLACEMENTS, ROW_ACC_PEDESTAL_X, ROW_ACC_PEDESTAL_Y,
+    ROW_ACC_SENSOR, ROW_ACC_X, ROW_ACC_Y, ROW_CYLINDER_PRESSURE, ROW_FX, ROW_FY, ROW_LOAD, ROW_LOAD_COMMAND,
+    ROW_MOTOR_CURRENT, ROW_MOTOR_SPEED, ROW_MOTOR_VOLTAGE, ROW_OMEGA, ROW_PISTON_POSITION, ROW_PISTON_VELOCITY,
+    ROW_SHAFT_TORQUE, ROW_SPEED_COMMAND, ROW_VALVE_CURRENT, ROW_VALVE_FLOW, ROW_XS, S_CURRENT, S_FLOW,
+    S_FLOW_RATE, S_LOAD_D, S_LOAD_I, S_MOTOR_SPEED, S_PISTON, S_PISTON_SPEED, S_PRESSURE, S_SHAFT_SPEED,
+    S_SPEED_D, S_SPEED_I, S_THETA, S_TWIST, S_VXP, S_VXS, S_VYB, S_VYP, S_VYS, S_XP, S_XS, S_YB, S_YP, S_YS,
+    VELOCITY, ball_rows,
+)
 from app.engine.shapes import race_release
-
-N_STATE = 11
-# Bench mode appends the drive and loading states:
-S_CURRENT, S_MOTOR_SPEED, S_TWIST, S_SHAFT_SPEED, S_SPEED_I, S_SPEED_D = 11, 12, 13, 14, 15, 16
-S_FLOW, S_FLOW_RATE, S_PRESSURE, S_PISTON, S_PISTON_SPEED, S_LOAD_I, S_LOAD_D = 17, 18, 19, 20, 21, 22, 23
-N_STATE_BENCH = 24
-# Rows of the bench channels in the record, after the N_RECORD bearing rows (BENCH_CHANNELS order).
-N_RECORD_BENCH = 11
-# Rows of the internal-rate record, in the order of BEARING_CHANNELS; per-ball rows follow:
-# released deformation of balls 1..n_b, then contact force of balls 1..n_b.
-N_RECORD = 14
 
 STATUS_OK, STATUS_NOT_FINITE, STATUS_RUNAWAY = 0, 1, 2
 
-# The scratch array ``aux`` of the right-hand side: the rig's outputs (rig_derivatives), then the
-# cage angle last evaluated with its cos and sin (cage_trig).
-AUX_CAGE = 5
-N_AUX = 8
 ROTATION_LIMIT = 1e-2  # rad
+record_ball_rows = njit(cache=True, inline="always")(ball_rows)
 
 
 TWO_PI = 2.0 * math.pi
@@ -146,7 +135,8 @@ def ball_releases(theta_s, p, race, balldef, offsets, release):
 def cage_trig(cage, aux):
     """cos and sin of the cage angle ``cage`` (rad), rotated from the last angle evaluated.
 
-    ``aux[AUX_CAGE:AUX_CAGE + 3]`` hold that angle and its cos and sin (NaN before the first).
+    ``aux[AUX_CAGE]``, ``aux[AUX_CAGE_COS]``, ``aux[AUX_CAGE_SIN]`` hold that angle and its cos
+    and sin (NaN before the first).
     Within ROTATION_LIMIT of it, the difference d is a rotation by the series of cos d and sin d
     to d^6 and d^7, whose remainder (d^8 / 8! < 3e-21) is below rounding: four of these cost
     what one cos-sin pair costs, and the four stages of a step lie within 1e-3 rad of each other.
@@ -156,10 +146,10 @@ def cage_trig(cage, aux):
         d2 = d * d
         cd = 1.0 - 0.5 * d2 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
         sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
-        c0, s0 = aux[AUX_CAGE + 1], aux[AUX_CAGE + 2]
+        c0, s0 = aux[AUX_CAGE_COS], aux[AUX_CAGE_SIN]
         return c0 * cd - s0 * sd, s0 * cd + c0 * sd
     c, s = math.cos(cage), math.sin(cage)
-    aux[AUX_CAGE], aux[AUX_CAGE + 1], aux[AUX_CAGE + 2] = cage, c, s
+    aux[AUX_CAGE], aux[AUX_CAGE_COS], aux[AUX_CAGE_SIN] = cage, c, s
     return c, s
 
 
@@ -242,9 +232,9 @@ def load_spring_force(y, q):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dydt, aux):
-    """Drive (eq. 43-47) and loading (eq. 48-58) with their controllers, into ``dydt[11:]``.
+    """Drive (eq. 43-47) and loading (eq. 48-58) with their controllers, into ``dydt[S_CURRENT:]``.
 
-    ``aux`` receives motor voltage, valve current, shaft torque, speed and load commands.
+    ``aux`` receives motor voltage, valve current, shaft torque, speed and load commands (AUX_*).
     """
     omega_command = profile_value(t, speed_t, speed_v)
     voltage, d_si, d_sd = pid((omega_command - y[S_SHAFT_SPEED]) / TWO_PI, y[S_SPEED_I], y[S_SPEED_D],
@@ -277,11 +267,11 @@ def rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v, contact_force, dy
     dydt[S_PISTON_SPEED] = (q[Q_AP] * y[S_PRESSURE] - q[Q_BC] * y[S_PISTON_SPEED] - force) / q[Q_MT]
     dydt[S_LOAD_I] = d_li
     dydt[S_LOAD_D] = d_ld
-    aux[0] = voltage
-    aux[1] = valve_current
-    aux[2] = torque
-    aux[3] = omega_command
-    aux[4] = load_command
+    aux[AUX_VOLTAGE] = voltage
+    aux[AUX_VALVE_CURRENT] = valve_current
+    aux[AUX_TORQUE] = torque
+    aux[AUX_SPEED_COMMAND] = omega_command
+    aux[AUX_LOAD_COMMAND] = load_command
     return force, shaft
 
 
@@ -292,8 +282,8 @@ def forces_and_rig(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef, 
     the radial load and the shaft speed (returned as f_x, f_y, F_y, omega_s), and ``dydt`` from
     the shaft angle's row on.  The bearing's rows are left out: that kernel forms them in closed
     form (``exponential.remainder``), and their five divisions were a tenth of a stage."""
-    cc, sc = cage_trig(p[P_CAGE_RATIO] * y[10], aux)
-    fx, fy = contact_forces_at(y[0] - y[2], y[1] - y[3], y[10], cc, sc, p, race, balldef,
+    cc, sc = cage_trig(p[P_CAGE_RATIO] * y[S_THETA], aux)
+    fx, fy = contact_forces_at(y[S_XS] - y[S_XP], y[S_YS] - y[S_YP], y[S_THETA], cc, sc, p, race, balldef,
                                offsets, cos_off, sin_off, release, force)
     if p[P_BENCH] > 0.0:
         load, omega = rig_derivatives(t, y, q, speed_t, speed_v, load_t, load_v,
@@ -301,7 +291,7 @@ def forces_and_rig(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef, 
     else:
         load = profile_value(t, load_t, load_v)
         omega = profile_value(t, speed_t, speed_v)
-    dydt[10] = omega
+    dydt[S_THETA] = omega
     return fx, fy, load, omega
 
 
@@ -319,13 +309,13 @@ def derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
     ms, rs, ks = p[P_MS], p[P_RS], p[P_KS]
     mp, rp, kp = p[P_MP], p[P_RP], p[P_KP]
     mr, rr, kr = p[P_MR], p[P_RR], p[P_KR]
-    for i in range(5):
-        dydt[i] = y[i + 5]
-    dydt[5] = (-rs * y[5] - ks * y[0] - fx) / ms
-    dydt[6] = (load - ms * g - rs * y[6] - ks * y[1] - fy) / ms
-    dydt[7] = (-rp * y[7] - kp * y[2] + fx) / mp
-    dydt[8] = (-mp * g - (rp + rr) * y[8] - (kp + kr) * y[3] + rr * y[9] + kr * y[4] + fy) / mp
-    dydt[9] = (-mr * g - rr * (y[9] - y[8]) - kr * (y[4] - y[3])) / mr
+    for i in range(N_DISPLACEMENTS):
+        dydt[i] = y[i + VELOCITY]
+    dydt[S_VXS] = (-rs * y[S_VXS] - ks * y[S_XS] - fx) / ms
+    dydt[S_VYS] = (load - ms * g - rs * y[S_VYS] - ks * y[S_YS] - fy) / ms
+    dydt[S_VXP] = (-rp * y[S_VXP] - kp * y[S_XP] + fx) / mp
+    dydt[S_VYP] = (-mp * g - (rp + rr) * y[S_VYP] - (kp + kr) * y[S_YP] + rr * y[S_VYB] + kr * y[S_YB] + fy) / mp
+    dydt[S_VYB] = (-mr * g - rr * (y[S_VYB] - y[S_VYP]) - kr * (y[S_YB] - y[S_YP])) / mr
     return fx, fy, load, omega
 
 
@@ -410,7 +400,7 @@ def state_status(y, limit):
         return STATUS_NOT_FINITE
     # Relative displacements only: the absolute ones include the static sag, which a large
     # load or a soft support legitimately makes large.
-    if abs(y[0] - y[2]) > limit or abs(y[1] - y[3]) > limit or abs(y[4] - y[3]) > limit:
+    if abs(y[S_XS] - y[S_XP]) > limit or abs(y[S_YS] - y[S_YP]) > limit or abs(y[S_YB] - y[S_YP]) > limit:
         return STATUS_RUNAWAY
     return STATUS_OK
 
@@ -427,36 +417,35 @@ def put(record, i, columns, row, value):
 def record_sample(record, i, columns, y, dydt, fx, fy, load, omega, aux, release, force, rig_rows):
     """Row i of ``record``: the recorded channels at state ``y`` with right-hand side ``dydt``.
 
-    Channel r (N_RECORD bearing channels, then ``rig_rows`` drive and loading channels, then the
-    per-ball ones) goes to column ``columns[r]``, or nowhere if that is -1: the record holds what
-    was asked for and nothing else.  The accelerations come from ``dydt``: no extra evaluation,
-    no finite differences."""
-    put(record, i, columns, 0, omega)
-    put(record, i, columns, 1, load)
-    put(record, i, columns, 2, dydt[5] - dydt[7])
-    put(record, i, columns, 3, dydt[6] - dydt[8])
-    put(record, i, columns, 4, dydt[7])
-    put(record, i, columns, 5, dydt[8])
-    put(record, i, columns, 6, dydt[9])
-    for c in range(5):
-        put(record, i, columns, 7 + c, y[c])
-    put(record, i, columns, 12, fx)
-    put(record, i, columns, 13, fy)
+    Channel r (its row in ``layout``: the bearing's channels, then ``rig_rows`` drive and loading
+    channels, then the per-ball ones) goes to column ``columns[r]``, or nowhere if that is -1: the
+    record holds what was asked for and nothing else.  The accelerations come from ``dydt``: no
+    extra evaluation, no finite differences."""
+    put(record, i, columns, ROW_OMEGA, omega)
+    put(record, i, columns, ROW_LOAD, load)
+    put(record, i, columns, ROW_ACC_X, dydt[S_VXS] - dydt[S_VXP])
+    put(record, i, columns, ROW_ACC_Y, dydt[S_VYS] - dydt[S_VYP])
+    put(record, i, columns, ROW_ACC_PEDESTAL_X, dydt[S_VXP])
+    put(record, i, columns, ROW_ACC_PEDESTAL_Y, dydt[S_VYP])
+    put(record, i, columns, ROW_ACC_SENSOR, dydt[S_VYB])
+    for c in range(N_DISPLACEMENTS):
+        put(record, i, columns, ROW_XS + c, y[c])
+    put(record, i, columns, ROW_FX, fx)
+    put(record, i, columns, ROW_FY, fy)
     if rig_rows > 0:
-        put(record, i, columns, N_RECORD, y[S_CURRENT])
-        put(record, i, columns, N_RECORD + 1, aux[0])
-        put(record, i, columns, N_RECORD + 2, y[S_MOTOR_SPEED])
-        put(record, i, columns, N_RECORD + 3, aux[2])
-        put(record, i, columns, N_RECORD + 4, aux[3])
-        put(record, i, columns, N_RECORD + 5, aux[1])
-        put(record, i, columns, N_RECORD + 6, y[S_FLOW])
-        put(record, i, columns, N_RECORD + 7, y[S_PRESSURE])
-        put(record, i, columns, N_RECORD + 8, y[S_PISTON])
-        put(record, i, columns, N_RECORD + 9, y[S_PISTON_SPEED])
-        put(record, i, columns, N_RECORD + 10, aux[4])
-    ball_row = N_RECORD + rig_rows
-    nb = release.size
-    if columns.size > ball_row:
-        for j in range(nb):
-            put(record, i, columns, ball_row + j, release[j])
-            put(record, i, columns, ball_row + nb + j, force[j])
+        put(record, i, columns, ROW_MOTOR_CURRENT, y[S_CURRENT])
+        put(record, i, columns, ROW_MOTOR_VOLTAGE, aux[AUX_VOLTAGE])
+        put(record, i, columns, ROW_MOTOR_SPEED, y[S_MOTOR_SPEED])
+        put(record, i, columns, ROW_SHAFT_TORQUE, aux[AUX_TORQUE])
+        put(record, i, columns, ROW_SPEED_COMMAND, aux[AUX_SPEED_COMMAND])
+        put(record, i, columns, ROW_VALVE_CURRENT, aux[AUX_VALVE_CURRENT])
+        put(record, i, columns, ROW_VALVE_FLOW, y[S_FLOW])
+        put(record, i, columns, ROW_CYLINDER_PRESSURE, y[S_PRESSURE])
+        put(record, i, columns, ROW_PISTON_POSITION, y[S_PISTON])
+        put(record, i, columns, ROW_PISTON_VELOCITY, y[S_PISTON_SPEED])
+        put(record, i, columns, ROW_LOAD_COMMAND, aux[AUX_LOAD_COMMAND])
+    release_row, force_row = record_ball_rows(rig_rows, release.size)
+    if columns.size > release_row:
+        for j in range(release.size):
+            put(record, i, columns, release_row + j, release[j])
+            put(record, i, columns, force_row + j, force[j])

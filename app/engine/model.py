@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.engine.frequencies import cage_ratio, spin_ratio
+from app.engine.hydraulics import hydraulic_stiffness
 from app.engine.shapes import HR1, HR2, HR3, HR4
 from app.scenario.models import BallDefect, RaceDefect, Scenario
 
@@ -270,7 +271,7 @@ def highest_mode(model: BearingModel) -> float:
     )
     q = model.rig
     if p[P_BENCH]:
-        k_h = 4 * q[Q_BETA] * q[Q_AP] ** 2 / q[Q_VT]
+        k_h = hydraulic_stiffness(q[Q_BETA], q[Q_AP], q[Q_VT])
         squares += (q[Q_KSHAFT] * (1 / q[Q_JM] + 1 / q[Q_JL]) + q[Q_WSV] ** 2
                     + (k_h + q[Q_KENV]) / q[Q_MT]
                     + q[Q_KT] * q[Q_KE] / (q[Q_L] * q[Q_JM]))  # electro-mechanical mode
@@ -318,7 +319,7 @@ def rig_rates(model: BearingModel) -> float:
     p, q = model.params, model.rig
     if not p[P_BENCH]:
         return 0.0
-    k_h = 4 * q[Q_BETA] * q[Q_AP] ** 2 / q[Q_VT]
+    k_h = hydraulic_stiffness(q[Q_BETA], q[Q_AP], q[Q_VT])
     rates = [
         q[Q_R] / q[Q_L],
         math.sqrt(q[Q_KT] * q[Q_KE] / (q[Q_L] * q[Q_JM])),
@@ -332,23 +333,28 @@ def rig_rates(model: BearingModel) -> float:
     return max(rates)
 
 
-def narrowest_crossing(model: BearingModel) -> float:
-    """Shortest time in s a ball needs to cross a defect at the highest speed of the profile.
-
-    Relative angular speeds: a ball runs over the outer race at the cage speed, over the inner
-    race at shaft minus cage speed, and a spall turns with the ball's spin.  ``inf`` without defects.
-    """
-    p = model.params
+def race_crossing_time(model: BearingModel, row: np.ndarray) -> float:
+    """Time in s a ball needs to cross the race defect of ``row`` at the profile's highest speed
+    (``inf`` if the shaft does not turn).  A ball runs over the outer race at the cage speed, over
+    the inner race at shaft minus cage speed."""
     omega = float(np.max(model.speed_v))
-    if omega <= 0:
-        return math.inf
-    times = [math.inf]
-    for row in model.race_defects:
-        ratio = 1 - p[P_CAGE_RATIO] if row[R_INNER] > 0 else p[P_CAGE_RATIO]
-        times.append(row[R_SPAN] / (ratio * omega))
-    for row in model.ball_defects:
-        times.append(min(row[B_SPAN_OUTER], row[B_SPAN_INNER]) / (p[P_SPIN_RATIO] * omega))
-    return min(times)
+    ratio = 1 - model.params[P_CAGE_RATIO] if row[R_INNER] > 0 else model.params[P_CAGE_RATIO]
+    return row[R_SPAN] / (ratio * omega) if omega > 0 else math.inf
+
+
+def ball_crossing_time(model: BearingModel, row: np.ndarray) -> float:
+    """Time in s the ball spall of ``row`` needs to cross the narrower of its windows on the
+    races at the profile's highest speed: it turns with the ball's spin (``inf`` at rest)."""
+    omega = float(np.max(model.speed_v))
+    window = min(row[B_SPAN_OUTER], row[B_SPAN_INNER])
+    return window / (model.params[P_SPIN_RATIO] * omega) if omega > 0 else math.inf
+
+
+def narrowest_crossing(model: BearingModel) -> float:
+    """Shortest time in s a ball needs to cross a defect at the highest speed of the profile,
+    ``inf`` without defects."""
+    return min([race_crossing_time(model, row) for row in model.race_defects]
+               + [ball_crossing_time(model, row) for row in model.ball_defects], default=math.inf)
 
 
 def has_jumps(model: BearingModel) -> bool:
@@ -362,9 +368,14 @@ def has_jumps(model: BearingModel) -> bool:
 _SHAPE_NAMES = {code: name for name, code in _SHAPES.items()}
 
 
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
 def defect_summary(scenario: Scenario, model: BearingModel) -> list[dict]:
     """What the engine made of each defect, in the scenario's order, for a result's metadata:
-    the shape used, the released depth and angular spans it computed, and which of the defect's
+    the shape used, the released depth and angular spans it computed, the time a ball takes to
+    cross it at the highest speed (``crossing_s``, None at rest), and which of the defect's
     fields are at their default values (the defaults decided them)."""
     summary = []
     races, balls = iter(model.race_defects), iter(model.ball_defects)
@@ -379,7 +390,8 @@ def defect_summary(scenario: Scenario, model: BearingModel) -> list[dict]:
             summary.append({
                 "location": defect.location, "shape": _SHAPE_NAMES[int(row[R_SHAPE])],
                 "axial_length": defect.axial_length, "released_depth": float(row[R_DEPTH]),
-                "span_deg": math.degrees(row[R_SPAN]), "defaulted": defaulted})
+                "span_deg": math.degrees(row[R_SPAN]), "crossing_s": _finite(race_crossing_time(model, row)),
+                "defaulted": defaulted})
         else:
             row = next(balls)
             summary.append({
@@ -387,6 +399,6 @@ def defect_summary(scenario: Scenario, model: BearingModel) -> list[dict]:
                 "released_depth_outer": float(row[B_DEPTH_OUTER]), "released_depth_inner": float(row[B_DEPTH_INNER]),
                 "window_outer_deg": math.degrees(row[B_SPAN_OUTER]),
                 "window_inner_deg": math.degrees(row[B_SPAN_INNER]),
-                "defaulted": defaulted})
+                "crossing_s": _finite(ball_crossing_time(model, row)), "defaulted": defaulted})
     return summary
 

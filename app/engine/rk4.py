@@ -10,6 +10,9 @@ from numba import njit
 
 from app.engine.edges import first_edge
 from app.engine.exponential import edge_step
+from app.engine.layout import (
+    BALL_FORCE, BALL_RELEASE, JUMP_CARRIED, S_THETA, WORK_F, WORK_K2, WORK_K3, WORK_K4, WORK_STAGE,
+)
 from app.engine.kernel import (
     STATUS_OK, derivatives, load_spring_force, profile_value, record_sample, rk4_stages, state_status, update_slip,
 )
@@ -32,24 +35,24 @@ def integrate_chunk(y, step0, n_steps, h, p, q, speed_t, speed_v, load_t, load_v
     (status, steps): STATUS_OK and n_steps, or the failure status and the number of the step
     (1-based within the chunk) after which the state was non-finite or ran away.
     """
-    k1, k2, k3, k4, tmp = work[0], work[2], work[3], work[4], work[6]
-    release, force = ball_work[0], ball_work[1]
+    k1, k2, k3, k4, tmp = work[WORK_F], work[WORK_K2], work[WORK_K3], work[WORK_K4], work[WORK_STAGE]
+    release, force = ball_work[BALL_RELEASE], ball_work[BALL_FORCE]
     bench = p[P_BENCH] > 0.0
     limit = p[P_MAX_DISPLACEMENT]
     pending = True  # a jump correction may be waiting from the previous chunk (zero if not)
     for i in range(n_steps):
         t = (step0 + i) * h
         load_now = load_spring_force(y, q) if bench else profile_value(t, load_t, load_v)
-        update_slip(y[10], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
+        update_slip(y[S_THETA], load_now, p, base, eps_table, in_zone, passes, eps, offsets, cos_off, sin_off)
         fx, fy, load, omega = derivatives(t, y, p, q, speed_t, speed_v, load_t, load_v, race, balldef,
                                           offsets, cos_off, sin_off, release, force, k1, aux)
         record_sample(record, i, columns, y, k1, fx, fy, load, omega, aux, release, force, rig_rows)
         if pending:
             for r in range(averaged.size):
-                record[i, r] += jumps[0, r]
-                jumps[0, r] = 0.0
+                record[i, r] += jumps[JUMP_CARRIED, r]
+                jumps[JUMP_CARRIED, r] = 0.0
             pending = False
-        if first_edge(y[10], k1[10] * h, p, race, balldef, offsets, base) <= 1.0:
+        if first_edge(y[S_THETA], k1[S_THETA] * h, p, race, balldef, offsets, base) <= 1.0:
             edge_step(t, h, i, min(rk4_step, h), y, k1, work, jumps, averaged, record, columns, rig_rows, p, q,
                       speed_t, speed_v, load_t, load_v, race, balldef, base, eps_table, in_zone, passes, eps,
                       offsets, cos_off, sin_off, release, force, aux)

@@ -17,9 +17,10 @@ from app.engine.differenced import (
 from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.exponential import integrate_chunk_exponential
-from app.engine.kernel import (
-    N_RECORD, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, STATUS_NOT_FINITE, STATUS_OK, contact_forces, new_aux,
-    profile_value, update_slip,
+from app.engine.kernel import STATUS_NOT_FINITE, STATUS_OK, contact_forces, new_aux, profile_value, update_slip
+from app.engine.layout import (
+    N_BALL_WORK, N_DISPLACEMENTS, N_JUMPS, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, N_WORK, RECORD_ROWS, S_THETA,
+    S_XP, S_XS, S_YP, S_YS, ball_rows,
 )
 from app.engine.measurement import add_noise
 from app.engine.model import (
@@ -27,8 +28,8 @@ from app.engine.model import (
 )
 from app.engine.rk4 import integrate_chunk
 from app.engine.splitting import exponential_operators, linear_part
-from app.engine.stepping import BearingModes, plan_steps, rk4_stable_step
-from app.scenario.channels import BEARING_CHANNELS, BENCH_CHANNELS, describe_channel, per_ball_channel
+from app.engine.stepping import BearingModes, StepPlan, plan_steps, rk4_stable_step
+from app.scenario.channels import BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import Scenario, load_scenario
 from app.engine.version import ENGINE_VERSION  # bumped whenever a change alters simulated numbers
 from app.signals import write_npz
@@ -87,19 +88,18 @@ class SimulationResult:
 
 
 def _record_rows(outputs: list[str], n_balls: int, rig_rows: int) -> tuple[list[str], np.ndarray]:
-    """Requested channel names (``time`` excluded) and their columns in the kernel's record."""
-    base = {c.name: i for i, c in enumerate(BEARING_CHANNELS + BENCH_CHANNELS)}
-    ball_row = N_RECORD + rig_rows
+    """Requested channel names (``time`` excluded) and their rows in the kernel's record."""
+    release_row, force_row = ball_rows(rig_rows, n_balls)
     names, rows = [], []
     for name in dict.fromkeys(outputs):
         if name == "time":
             continue
         split = per_ball_channel(name)
         if split is None:
-            rows.append(base[name])
+            rows.append(RECORD_ROWS[name])
         else:
             prefix, ball = split
-            rows.append(ball_row + (0 if prefix == "ball_release_" else n_balls) + ball - 1)
+            rows.append((release_row if prefix == "ball_release_" else force_row) + ball - 1)
         names.append(name)
     return names, np.array(rows, dtype=np.int64)
 
@@ -125,7 +125,7 @@ def _rig_start(scenario: Scenario, model: BearingModel, y, omega0, load0, offset
     if scenario.loading.load_spring_stiffness == 0:
         raise UnsupportedScenario("operation.start 'steady' needs loading.load_spring_stiffness > 0")
     n_b = model.n_balls
-    fx, fy = contact_forces(y[0] - y[2], y[1] - y[3], y[10], model.params, model.race_defects,
+    fx, fy = contact_forces(y[S_XS] - y[S_XP], y[S_YS] - y[S_YP], y[S_THETA], model.params, model.race_defects,
                             model.ball_defects, offsets, cos_off, sin_off, np.empty(n_b), np.empty(n_b))
     try:
         return rig_steady_state(model, omega0, load0, math.hypot(fx, fy))
@@ -151,6 +151,207 @@ def _linearisation_state(scenario: Scenario, model: BearingModel, omega0: float,
     return state
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """What one simulation integrates, and on which grid.
+
+    ``y_largest`` is the static state under the largest load (where L is taken, and the
+    displacement scale of the differences' rounding); ``first_step`` is negative when the record
+    starts rolling: the lead-in runs before t = 0.
+    """
+
+    scenario: Scenario
+    model: BearingModel
+    bench: bool
+    omega0: float
+    load0: float
+    y_largest: np.ndarray
+    L: np.ndarray | None
+    steps: StepPlan
+    first_step: int
+
+
+def _plan(scenario: Scenario) -> _Plan:
+    model = build_model(scenario)
+    bench = scenario.operation.mode == "bench"
+    steady = not bench or scenario.operation.start == "steady"
+    omega0 = profile_value(0.0, model.speed_t, model.speed_v) if steady else 0.0
+    load0 = profile_value(0.0, model.load_t, model.load_v) if steady else 0.0
+    if bench:
+        load0 = steady_load(model, load0)
+    # Its steady-start checks run for RK4 too, before any step.
+    y_largest = _linearisation_state(scenario, model, omega0, load0, bench)
+    L = modes = None
+    if scenario.simulation.integrator == "exponential":
+        L = linear_part(model, y_largest)
+        modes = BearingModes.of(L)
+    steps = plan_steps(scenario, model, modes, rig_rates(model))
+    # A rolling bearing started from the frozen static equilibrium rings for a few ms (the balls
+    # start moving at full speed): when the record starts rolling, that happens before t = 0.
+    first_step = -round(lead_in_time(model) / steps.h) if steady else 0
+    return _Plan(scenario, model, bench, omega0, load0, y_largest, L, steps, first_step)
+
+
+@dataclass
+class _Record:
+    """Which channels the kernel records, where, and what turns its rows into output samples.
+
+    The record holds what was asked for, a column per channel and a row per step (a step's
+    writes side by side): the sampled channels in the order of ``plain``, then the rows the
+    differenced channels are formed from.  ``columns[r]`` is the column of layout row r, -1 where
+    it is not recorded.
+    """
+
+    names: list[str]
+    plain: list[int]  # positions in names of the sampled channels
+    curved: list[int]  # positions in names of the differenced channels
+    rig_rows: int
+    columns: np.ndarray
+    averaged: np.ndarray  # 1.0 in the columns whose jumps are averaged over the sample's cell
+    decimator: Decimator
+    differenced: DifferencedChannels | None
+    taps: np.ndarray
+
+    @property
+    def n_sampled(self) -> int:
+        return len(self.plain)
+
+    @property
+    def n_columns(self) -> int:
+        return int(self.averaged.size)
+
+    @property
+    def last_needed_index(self) -> int:
+        last = self.decimator.last_needed_index
+        return last if self.differenced is None else max(last, self.differenced.last_needed_index)
+
+
+def _record(plan: _Plan) -> _Record:
+    scenario, model, steps = plan.scenario, plan.model, plan.steps
+    bench_names = {c.name for c in BENCH_CHANNELS}
+    rig_rows = N_RECORD_BENCH if any(name in bench_names for name in scenario.outputs) else 0
+    names, rows = _record_rows(scenario.outputs, model.n_balls, rig_rows)
+    taps = antialias_taps(steps.factor)
+    filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
+    # Above one step per sample the accelerations and contact forces come from second differences
+    # of the displacements (DifferencedChannels): a point sample of an impact's acceleration
+    # folds what lies above the internal Nyquist frequency into the band (docs/validation.md).
+    # The differences see the state's rounding, eps |x| / h^2: a heavily loaded, soft support at a
+    # sub-microsecond step would drown a quiet bearing in it; there aliasing is negligible anyway.
+    rounding = ROUNDING * np.max(np.abs(plan.y_largest[:N_DISPLACEMENTS])) / steps.h**2
+    differences = steps.factor > 1 and rounding < ROUNDING_FLOOR
+    curved = [k for k, name in enumerate(names) if differences and name in DIFFERENCED]
+    plain = [k for k in range(len(names)) if k not in curved]
+    decimator = Decimator(taps, steps.factor, steps.first, steps.n_out, filtered[plain])
+    differenced = None
+    if curved:
+        differenced = DifferencedChannels(*differenced_coefficients([names[k] for k in curved], model),
+                                          steps.h, steps.factor, steps.first, steps.n_out)
+    release_row, _ = ball_rows(rig_rows, model.n_balls)
+    wants_balls = rows.size > 0 and rows.max() >= release_row
+    sampled = [int(r) for r in rows[plain]]
+    recorded = list(dict.fromkeys(sampled + ([int(r) for r in DIFFERENCE_ROWS] if curved else [])))
+    columns = np.full(release_row + (2 * model.n_balls if wants_balls else 0), -1, dtype=np.int64)
+    columns[recorded] = np.arange(len(recorded))
+    averaged = np.zeros(len(recorded))
+    averaged[columns[rows[plain][filtered[plain]]]] = 1.0
+    return _Record(names, plain, curved, rig_rows, columns, averaged, decimator, differenced, taps)
+
+
+@dataclass
+class _SlipState:
+    """The balls' slip, carried from step to step by the kernels (``kernel.update_slip``)."""
+
+    eps_table: np.ndarray
+    offsets: np.ndarray
+    cos_off: np.ndarray
+    sin_off: np.ndarray
+    in_zone: np.ndarray
+    passes: np.ndarray
+    eps: np.ndarray
+
+
+def _initial_state(plan: _Plan, total_steps: int, slip_rng: np.random.Generator) -> tuple[np.ndarray, _SlipState]:
+    """The state at the first step and the slip it starts with."""
+    model, h = plan.model, plan.steps.h
+    n_b = model.n_balls
+    offsets = model.ball_base_angles.copy()
+    slip = _SlipState(_slip_table(model, plan.scenario, (total_steps - plan.first_step) * h, slip_rng),
+                      offsets, np.cos(offsets), np.sin(offsets), np.zeros(n_b, dtype=np.int64),
+                      np.zeros(n_b, dtype=np.int64), np.zeros(n_b))
+    # The shaft angle at the start of the lead-in, so that it is 0 at t = 0.  Slip offsets first,
+    # then the equilibrium they imply.
+    theta0 = plan.omega0 * plan.first_step * h
+    update_slip(theta0, plan.load0, model.params, model.ball_base_angles, slip.eps_table,
+                slip.in_zone, slip.passes, slip.eps, slip.offsets, slip.cos_off, slip.sin_off)
+    y = static_equilibrium(model, plan.load0, slip.offsets, slip.cos_off, slip.sin_off, theta_s=theta0)
+    if plan.bench:
+        y = np.concatenate([y, _rig_start(plan.scenario, model, y, plan.omega0, plan.load0,
+                                          slip.offsets, slip.cos_off, slip.sin_off)])
+    return y, slip
+
+
+def _kernel_call(plan: _Plan, record: _Record, slip: _SlipState, n_state: int) -> tuple[Callable, tuple, np.ndarray]:
+    """The kernel, its arguments after (y, step0, n_steps, h), and the record array it fills.
+
+    The kernels' signatures are flat (numba compiles each array argument to a pointer and its
+    shape); this is the one place that builds them.  Scratch arrays are owned here: the kernels
+    allocate nothing (they run without reference counting).
+    """
+    model = plan.model
+    buffer = np.empty((CHUNK_STEPS, record.n_columns))
+    arguments = (model.params, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
+                 model.race_defects, model.ball_defects, model.ball_base_angles, slip.eps_table,
+                 slip.in_zone, slip.passes, slip.eps, slip.offsets, slip.cos_off, slip.sin_off, buffer,
+                 record.columns, record.rig_rows)
+    edges = (rk4_stable_step(model), record.averaged, np.empty((N_WORK, n_state)),
+             np.empty((N_BALL_WORK, model.n_balls)), np.zeros((N_JUMPS, record.n_columns)), new_aux())
+    if plan.L is None:
+        return integrate_chunk, arguments + edges, buffer
+    ops = exponential_operators(plan.L, plan.steps.h, model)
+    return integrate_chunk_exponential, arguments + (ops.linear, ops.contact, ops.state, ops.forcing, *edges), buffer
+
+
+def _integrate(plan: _Plan, record: _Record, y: np.ndarray, kernel: Callable, arguments: tuple,
+               buffer: np.ndarray, total_steps: int, progress: ProgressCallback | None) -> None:
+    """Run the kernel chunk by chunk, feeding each chunk's record to the decimator and the
+    differences; raise on divergence or when ``progress`` asks to stop."""
+    h = plan.steps.h
+    step = plan.first_step
+    while step < total_steps:
+        n = min(CHUNK_STEPS, total_steps - step)
+        status, done = kernel(y, step, n, h, *arguments)
+        if status != STATUS_OK:
+            t_fail = (step + done) * h
+            why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else
+                   f"a displacement exceeded {MAX_DISPLACEMENT * 1e3:g} mm (runaway)")
+            raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
+        record.decimator.push(buffer[:n, :record.n_sampled].T, step)
+        if record.differenced is not None:
+            record.differenced.push(buffer[:n, record.columns[DIFFERENCE_ROWS]].T, step)
+        step += n
+        if progress is not None and progress((step - plan.first_step) / (total_steps - plan.first_step)) is False:
+            raise SimulationCancelled(f"cancelled at t = {step * h:.6f} s")
+
+
+def _channels(plan: _Plan, record: _Record, noise_rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The output channels by name, ``time`` first, with the scenario's measurement noise."""
+    steps = plan.steps
+    channels = {"time": (steps.first + steps.factor * np.arange(steps.n_out)) * steps.h}
+    outputs = [None] * len(record.names)
+    for i, k in enumerate(record.plain):
+        outputs[k] = record.decimator.out[i]
+    if record.differenced is not None:
+        for k, signal in zip(record.curved, record.differenced.out):
+            outputs[k] = signal
+    noise = plan.scenario.noise
+    for name, signal in zip(record.names, outputs):
+        if noise.snr_db is not None and name in noise.channels:
+            signal = add_noise(signal, noise.snr_db, noise_rng)
+        channels[name] = signal
+    return channels
+
+
 def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None = None) -> SimulationResult:
     """Simulate one scenario of the test bearing.
 
@@ -174,132 +375,26 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     started = wallclock.perf_counter()
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    model = build_model(scenario)
-    bench = scenario.operation.mode == "bench"
-    steady = not bench or scenario.operation.start == "steady"
-    omega0 = profile_value(0.0, model.speed_t, model.speed_v) if steady else 0.0
-    load0 = profile_value(0.0, model.load_t, model.load_v) if steady else 0.0
-    if bench:
-        load0 = steady_load(model, load0)
-    exponential = scenario.simulation.integrator == "exponential"
-    # The static state under the largest load: where L is taken, and the displacement scale of
-    # the rounding below.  Its steady-start checks run for RK4 too, before any step.
-    y_largest = _linearisation_state(scenario, model, omega0, load0, bench)
-    L = modes = None
-    if exponential:
-        L = linear_part(model, y_largest)
-        modes = BearingModes.of(L)
-    plan = plan_steps(scenario, model, modes, rig_rates(model))
-    bench_names = {c.name for c in BENCH_CHANNELS}
-    rig_rows = N_RECORD_BENCH if any(name in bench_names for name in scenario.outputs) else 0
-    names, rows = _record_rows(scenario.outputs, model.n_balls, rig_rows)
-    taps = antialias_taps(plan.factor)
-    filtered = np.array([describe_channel(n).anti_aliased for n in names], dtype=bool)
-    # Above one step per sample the accelerations and contact forces come from second differences
-    # of the displacements (DifferencedChannels): a point sample of an impact's acceleration
-    # folds what lies above the internal Nyquist frequency into the band (docs/validation.md).
-    # The differences see the state's rounding, eps |x| / h^2: a heavily loaded, soft support at a
-    # sub-microsecond step would drown a quiet bearing in it; there aliasing is negligible anyway.
-    rounding = ROUNDING * np.max(np.abs(y_largest[:5])) / plan.h**2
-    differences = plan.factor > 1 and rounding < ROUNDING_FLOOR
-    curved = [k for k, name in enumerate(names) if differences and name in DIFFERENCED]
-    plain = [k for k in range(len(names)) if k not in curved]
-    decimator = Decimator(taps, plan.factor, plan.first, plan.n_out, filtered[plain])
-    last = decimator.last_needed_index
-    if curved:
-        differenced = DifferencedChannels(*differenced_coefficients([names[k] for k in curved], model),
-                                          plan.h, plan.factor, plan.first, plan.n_out)
-        last = max(last, differenced.last_needed_index)
-    total_steps = last + 1
-    # A rolling bearing started from the frozen static equilibrium rings for a few ms (the balls
-    # start moving at full speed): when the record starts rolling, that happens before t = 0.
-    first_step = -round(lead_in_time(model) / plan.h) if steady else 0
-
-    seeds = np.random.SeedSequence(scenario.simulation.seed).spawn(2)
-    slip_rng, noise_rng = (np.random.default_rng(s) for s in seeds)
-    eps_table = _slip_table(model, scenario, (total_steps - first_step) * plan.h, slip_rng)
-
-    n_b = model.n_balls
-    offsets = model.ball_base_angles.copy()
-    cos_off, sin_off = np.cos(offsets), np.sin(offsets)
-    in_zone = np.zeros(n_b, dtype=np.int64)
-    passes = np.zeros(n_b, dtype=np.int64)
-    eps = np.zeros(n_b)
-    p = model.params
-    # The shaft angle at the start of the lead-in, so that it is 0 at t = 0.  Slip offsets first,
-    # then the equilibrium they imply.
-    theta0 = omega0 * first_step * plan.h
-    update_slip(theta0, load0, p, model.ball_base_angles, eps_table,
-                in_zone, passes, eps, offsets, cos_off, sin_off)
-    y = static_equilibrium(model, load0, offsets, cos_off, sin_off, theta_s=theta0)
-    if bench:
-        y = np.concatenate([y, _rig_start(scenario, model, y, omega0, load0, offsets, cos_off, sin_off)])
-
-    # The record holds what was asked for, a column per channel and a row per step (a step's
-    # writes side by side): the sampled channels in the order of ``plain``, then the rows the
-    # differenced channels are formed from.
-    ball_row = N_RECORD + rig_rows
-    wants_balls = rows.size > 0 and rows.max() >= ball_row
-    sampled = [int(r) for r in rows[plain]]
-    recorded = list(dict.fromkeys(sampled + ([int(r) for r in DIFFERENCE_ROWS] if curved else [])))
-    columns = np.full(ball_row + (2 * n_b if wants_balls else 0), -1, dtype=np.int64)
-    columns[recorded] = np.arange(len(recorded))
-    record = np.empty((CHUNK_STEPS, len(recorded)))
-    arguments = (p, model.rig, model.speed_t, model.speed_v, model.load_t, model.load_v,
-                 model.race_defects, model.ball_defects, model.ball_base_angles, eps_table,
-                 in_zone, passes, eps, offsets, cos_off, sin_off, record, columns, rig_rows)
-    # Scratch arrays, owned here: the kernels allocate nothing (they run without reference counting).
-    work, ball_work, aux = np.empty((10, y.size)), np.empty((2, n_b)), new_aux()
-    averaged = np.zeros(len(recorded))  # columns whose jumps are averaged over the sample's cell
-    averaged[columns[rows[plain][filtered[plain]]]] = 1.0
-    edges = (rk4_stable_step(model), averaged, work, ball_work, np.zeros((3, record.shape[1])), aux)
-    if exponential:
-        ops = exponential_operators(L, plan.h, model)
-        arguments += (ops.linear, ops.contact, ops.state, ops.forcing, *edges)
-        kernel = integrate_chunk_exponential
-    else:
-        arguments += edges
-        kernel = integrate_chunk
-    step = first_step
-    while step < total_steps:
-        n = min(CHUNK_STEPS, total_steps - step)
-        status, done = kernel(y, step, n, plan.h, *arguments)
-        if status != STATUS_OK:
-            t_fail = (step + done) * plan.h
-            why = ("the state became NaN or infinite" if status == STATUS_NOT_FINITE else
-                   f"a displacement exceeded {MAX_DISPLACEMENT * 1e3:g} mm (runaway)")
-            raise SimulationDiverged(f"simulation diverged at t = {t_fail:.6f} s: {why}", t_fail)
-        decimator.push(record[:n, :len(sampled)].T, step)
-        if curved:
-            differenced.push(record[:n, columns[DIFFERENCE_ROWS]].T, step)
-        step += n
-        if progress is not None and progress((step - first_step) / (total_steps - first_step)) is False:
-            raise SimulationCancelled(f"cancelled at t = {step * plan.h:.6f} s")
-
-    sample_rate = scenario.simulation.sample_rate
-    channels = {"time": (plan.first + plan.factor * np.arange(plan.n_out)) * plan.h}
-    noise = scenario.noise
-    outputs = [None] * len(names)
-    for i, k in enumerate(plain):
-        outputs[k] = decimator.out[i]
-    if curved:
-        for k, signal in zip(curved, differenced.out):
-            outputs[k] = signal
-    for name, signal in zip(names, outputs):
-        if noise.snr_db is not None and name in noise.channels:
-            signal = add_noise(signal, noise.snr_db, noise_rng)
-        channels[name] = signal
+    plan = _plan(scenario)
+    record = _record(plan)
+    total_steps = record.last_needed_index + 1
+    slip_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(scenario.simulation.seed).spawn(2))
+    y, slip = _initial_state(plan, total_steps, slip_rng)
+    kernel, arguments, buffer = _kernel_call(plan, record, slip, y.size)
+    _integrate(plan, record, y, kernel, arguments, buffer, total_steps, progress)
+    model, steps = plan.model, plan.steps
     return SimulationResult(
-        channels=channels,
-        sample_rate=sample_rate,
+        channels=_channels(plan, record, noise_rng),
+        sample_rate=scenario.simulation.sample_rate,
         engine_version=ENGINE_VERSION,
         scenario_hash=scenario.content_hash(),
         scenario=scenario.model_dump(mode="json"),
         wall_time=wallclock.perf_counter() - started,
-        internal_steps=int(total_steps - first_step),
-        internal_step=plan.h,
-        metadata={"decimation_factor": plan.factor, "antialias_taps": int(taps.size), "step_limited_by": plan.reason,
-                  "accelerations": "second differences of displacement" if curved else "samples",
+        internal_steps=int(total_steps - plan.first_step),
+        internal_step=steps.h,
+        metadata={"decimation_factor": steps.factor, "antialias_taps": int(record.taps.size),
+                  "step_limited_by": steps.reason,
+                  "accelerations": "second differences of displacement" if record.curved else "samples",
                   "cage_angle_deg": math.degrees(float(model.ball_base_angles[0])),
                   "defects": defect_summary(scenario, model)},
     )

@@ -31,21 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from app.engine.kernel import N_STATE, derivatives, new_aux
+from app.engine.kernel import derivatives, new_aux
+from app.engine.layout import (
+    HORIZONTAL, HORIZONTAL_AT, N_BEARING, N_STATE, PACKED, REST_AT, S_THETA, S_VXP, S_VXS, S_VYP, S_VYS, S_XP, S_XS, S_YP,
+    S_YS, TORSION, TORSION_AT, VERTICAL, VERTICAL_AT,
+)
 from app.engine.model import P_CAGE_RATIO, P_KB, P_MP, P_MS, BearingModel
 
-# Blocks of L: the bearing's horizontal and vertical motion (states 0-9, displacements and
-# velocities of eq. 1) and, in bench mode, the torsional shaft, whose damping is the drive's one
-# stiff mode (~8e4 1/s).  Every other state (shaft angle, current, controllers, loading) is slow
-# against a 20 us step and has no L: there ETDRK4 is classical RK4, and its matrices are scalars.
-N_BEARING = 10
-HORIZONTAL = (0, 2, 5, 7)  # x_s, x_p and their velocities
-VERTICAL = (1, 3, 4, 6, 8, 9)  # y_s, y_p, y_b and theirs
-TORSION = (12, 13, 14)  # motor speed, twist, bearing-side speed
-# A packed operator: each block row by row at its offset, then the scalar of the states
-# outside the blocks.  62 values instead of a dense 24 x 24 matrix: the six operators fit in a
-# few kB of cache.
-HORIZONTAL_AT, VERTICAL_AT, TORSION_AT, REST_AT, PACKED = 0, 16, 52, 61, 62
 CAGE_SAMPLES = 8  # cage angles over one ball spacing that the Jacobian is averaged over
 RELATIVE_STEP = 1e-7  # central differences: relative to the state, plus ABSOLUTE_STEP
 ABSOLUTE_STEP = 1e-10
@@ -90,11 +82,11 @@ def linear_part(model: BearingModel, y_equilibrium: np.ndarray) -> np.ndarray:
         inside[np.ix_(block, block)] = True
     # By small steps only what is not linear: the contact (through u = x_s - x_p and v = y_s - y_p,
     # read off the shaft's columns) and the torsional shaft; the bearing's rows are rebuilt below.
-    columns = [0, 1] + ([] if n == N_STATE else list(TORSION))
+    columns = [S_XS, S_YS] + ([] if n == N_STATE else list(TORSION))
     L = np.zeros((n, n))
     for k in range(CAGE_SAMPLES):
         y = y_equilibrium.copy()
-        y[10] = k * spacing / CAGE_SAMPLES
+        y[S_THETA] = k * spacing / CAGE_SAMPLES
         L += jacobian(healthy, 0.0, y, columns) / CAGE_SAMPLES
     # The bearing's rows again, exact: the supports (the Jacobian without the contact) and the
     # contact's averaged stiffness, where f takes the contact force (-f_x / m_s, -f_y / m_s,
@@ -106,9 +98,9 @@ def linear_part(model: BearingModel, y_equilibrium: np.ndarray) -> np.ndarray:
     params[P_KB] = 0.0
     supports = dataclasses.replace(healthy, params=params)
     L[:N_BEARING] = jacobian(supports, 0.0, y_equilibrium, range(N_BEARING), step=SUPPORT_STEP)[:N_BEARING]
-    for row, mass, sign in ((5, ms, -1.0), (7, mp, 1.0)):
-        L[row, [0, 2]] += sign * k_xx / mass * np.array([1.0, -1.0])
-        L[row + 1, [1, 3]] += sign * k_yy / mass * np.array([1.0, -1.0])
+    for (row_x, row_y), mass, sign in (((S_VXS, S_VYS), ms, -1.0), ((S_VXP, S_VYP), mp, 1.0)):
+        L[row_x, [S_XS, S_XP]] += sign * k_xx / mass * np.array([1.0, -1.0])
+        L[row_y, [S_YS, S_YP]] += sign * k_yy / mass * np.array([1.0, -1.0])
     L[~inside] = 0.0
     return L
 
@@ -165,10 +157,10 @@ def phi_functions(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
 
 def contact_terms(L: np.ndarray, model: BearingModel) -> np.ndarray:
     """(K_xx, K_yy) of L, N/m, and 1/m_s, 1/m_p, 1/kg: what the kernel's closed form of N needs
-    (``exponential.remainder``).  The pedestal's accelerations (rows 7 and 8) see the shaft's
-    displacement (columns 0 and 1) through the contact alone, as K / m_p."""
+    (``exponential.remainder``).  The pedestal's accelerations see the shaft's displacement
+    through the contact alone, as K / m_p."""
     ms, mp = model.params[P_MS], model.params[P_MP]
-    return np.array([L[7, 0] * mp, L[8, 1] * mp, 1 / ms, 1 / mp])
+    return np.array([L[S_VXP, S_XS] * mp, L[S_VYP, S_YS] * mp, 1 / ms, 1 / mp])
 
 
 def exponential_operators(L: np.ndarray, h: float, model: BearingModel) -> ExponentialOperators:

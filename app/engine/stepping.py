@@ -28,6 +28,7 @@ import numpy as np
 
 from app.engine.decimation import PASSBAND_EDGE
 from app.engine.errors import UnsupportedScenario
+from app.engine.layout import N_DISPLACEMENTS, N_BEARING, S_XP, S_XS, S_YP, S_YS
 from app.engine.model import BearingModel, fastest_decay, has_jumps, highest_mode, narrowest_crossing
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, record_window
 
@@ -73,10 +74,10 @@ class BearingModes:
 
     @classmethod
     def of(cls, L: np.ndarray) -> BearingModes:
-        values, vectors = np.linalg.eig(L[:10, :10])
+        values, vectors = np.linalg.eig(L[:N_BEARING, :N_BEARING])
         keep = values.imag > 0
-        values, vectors = values[keep], vectors[:5, keep]
-        relative = np.hypot(np.abs(vectors[0] - vectors[2]), np.abs(vectors[1] - vectors[3]))
+        values, vectors = values[keep], vectors[:N_DISPLACEMENTS, keep]
+        relative = np.hypot(np.abs(vectors[S_XS] - vectors[S_XP]), np.abs(vectors[S_YS] - vectors[S_YP]))
         participation = relative / np.max(np.abs(vectors), axis=0)
         return cls(np.abs(values) / (2 * math.pi), participation)
 

@@ -189,17 +189,9 @@ def summary_page(report: ReportInput) -> Figure:
 
 
 def _crossing_time(report: ReportInput) -> float | None:
-    """The shortest time a ball takes to cross one of the simulated defects, s (None: unknown)."""
-    if not report.engine_defects:
-        return None
-    f = report.analysis.frequencies
-    hz = report.analysis.speed_hz if report.analysis.domain == "order" else 1.0  # orders to Hz
-    rates = {"outer": 360 * f.ftf * hz, "inner": 360 * (f.shaft - f.ftf) * hz, "ball": 360 * f.bsf * hz}  # deg/s
-    times = []
-    for d in report.engine_defects:
-        span = d.get("span_deg") or d.get("window_outer_deg")
-        if span and rates.get(d["location"], 0) > 0:
-            times.append(span / rates[d["location"]])
+    """The shortest time a ball takes to cross one of the simulated defects, s, as the engine
+    computed it (None: not a simulation, or one stored before the engine recorded it)."""
+    times = [d["crossing_s"] for d in report.engine_defects or () if d.get("crossing_s")]
     return min(times, default=None)
 
 

@@ -12,6 +12,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.engine.hydraulics import hydraulic_stiffness
+
 # The library's force-to-position factor of the load loop, m/N.  It equals the inverse stiffness
 # of the load path the cylinder compresses (see docs/decisions.md), so it is also the default
 # load-spring stiffness.
@@ -207,4 +209,4 @@ class Loading(_PresetModel):
 
     def hydraulic_natural_frequency(self) -> float:
         """omega_h = sqrt(4 beta_e A_p^2 / (V_t M_t)), rad/s (eq. 57)."""
-        return math.sqrt(4 * self.bulk_modulus * self.piston_area**2 / (self.volume * self.piston_mass))
+        return math.sqrt(hydraulic_stiffness(self.bulk_modulus, self.piston_area, self.volume) / self.piston_mass)
