@@ -50,7 +50,7 @@ class JobView(BaseModel):
                 links.update(report=f"{base}/report.pdf", figures=f"{base}/figures/{{name}}.png")
         return cls(id=job.id, kind=job.kind, status=job.status, progress=job.progress, attempts=job.attempts,
                    max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
-                   scenario_hash=job.scenario_hash, report=job.report, analysis=job.analysis,
+                   scenario_hash=job.input_hash, report=job.report, analysis=job.analysis,
                    cached_from=job.cached_from,
                    sweep_id=job.sweep_id, created_at=job.created_at, started_at=job.started_at,
                    finished_at=job.finished_at, links=links)

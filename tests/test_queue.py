@@ -3,14 +3,16 @@ idempotency, completion."""
 
 import multiprocessing
 import time
+from datetime import timedelta
 
 import pytest
-from sqlalchemy import inspect, select
+from sqlalchemy import inspect, select, update
 
 from app.jobs import queue
+from app.jobs.kinds import kind_of
 from app.scenario import load_scenario
 from app.store import blobs
-from app.store.db import make_engine, session_factory
+from app.store.db import make_engine, session_factory, utcnow
 from app.store.migrate import downgrade, upgrade
 from app.store.models import Artefact, Base, Job, Result
 
@@ -62,9 +64,9 @@ def test_hosts_starting_together_migrate_one_after_the_other(database_url):
 
 def test_jobs_are_claimed_by_priority_then_age_and_only_once(database):
     _, factory = database
-    low, _ = queue.submit(factory, SCENARIO, priority=0)
-    high, _ = queue.submit(factory, SCENARIO, priority=5)
-    later, _ = queue.submit(factory, SCENARIO, priority=0)
+    low, _ = queue.insert(factory, "simulation", SCENARIO, priority=0)
+    high, _ = queue.insert(factory, "simulation", SCENARIO, priority=5)
+    later, _ = queue.insert(factory, "simulation", SCENARIO, priority=0)
     order = [queue.claim(factory, "w1", 30).id for _ in range(3)]
     assert order == [high.id, low.id, later.id]
     assert queue.claim(factory, "w1", 30) is None
@@ -82,7 +84,7 @@ def _claim_all(url, worker, out):
 
 def test_concurrent_workers_never_claim_the_same_job(database):
     url, factory = database
-    ids = {queue.submit(factory, SCENARIO)[0].id for _ in range(120)}
+    ids = {queue.insert(factory, "simulation", SCENARIO)[0].id for _ in range(120)}
     out = multiprocessing.get_context("spawn").Queue()
     procs = [multiprocessing.get_context("spawn").Process(target=_claim_all, args=(url, f"w{i}", out))
              for i in range(4)]
@@ -96,13 +98,19 @@ def test_concurrent_workers_never_claim_the_same_job(database):
 
 def test_expired_leases_are_rescued_until_the_attempts_run_out(database):
     _, factory = database
-    job, _ = queue.submit(factory, SCENARIO, max_attempts=2)
+    job, _ = queue.insert(factory, "simulation", SCENARIO, max_attempts=2)
     assert queue.claim(factory, "dead-1", lease_seconds=0.05).id == job.id
     time.sleep(0.1)
     assert queue.rescue_expired(factory) == (1, 0)
-    assert queue.get(factory, job.id).status == "queued"
+    rescued = queue.get(factory, job.id)
+    assert rescued.status == "queued"
     # The first worker comes back too late: it no longer holds the job.
     assert queue.heartbeat(factory, job.id, "dead-1", 0.5, 30) is False
+    # Queued again after its kind's back-off, and not claimed before.
+    delay = (rescued.scheduled_at - utcnow()).total_seconds()
+    assert 0 < delay <= kind_of("simulation").retry.delay(1)
+    assert queue.claim(factory, "dead-2", lease_seconds=0.05) is None and not queue.has_claimable(factory)
+    _reschedule_now(factory, job.id)
     assert queue.claim(factory, "dead-2", lease_seconds=0.05).id == job.id
     time.sleep(0.1)
     assert queue.rescue_expired(factory) == (0, 1)
@@ -110,9 +118,14 @@ def test_expired_leases_are_rescued_until_the_attempts_run_out(database):
     assert failed.status == "failed" and failed.attempts == 2 and "lease expired" in failed.error
 
 
+def _reschedule_now(factory, job_id: str) -> None:
+    with factory() as session, session.begin():
+        session.execute(update(Job).where(Job.id == job_id).values(scheduled_at=utcnow() - timedelta(seconds=1)))
+
+
 def test_heartbeat_renews_the_lease_and_reports_cancellation(database):
     _, factory = database
-    job, _ = queue.submit(factory, SCENARIO)
+    job, _ = queue.insert(factory, "simulation", SCENARIO)
     queue.claim(factory, "w", lease_seconds=1.0)
     for _ in range(3):  # 1.5 s in all, longer than one lease: only the renewals keep it
         time.sleep(0.5)
@@ -127,7 +140,7 @@ def test_heartbeat_renews_the_lease_and_reports_cancellation(database):
 
 def test_a_queued_job_is_cancelled_at_once_and_never_claimed(database):
     _, factory = database
-    job, _ = queue.submit(factory, SCENARIO)
+    job, _ = queue.insert(factory, "simulation", SCENARIO)
     assert queue.cancel(factory, job.id).status == "cancelled"
     assert queue.claim(factory, "w", 30) is None
     with pytest.raises(queue.NotFound):
@@ -136,12 +149,12 @@ def test_a_queued_job_is_cancelled_at_once_and_never_claimed(database):
 
 def test_idempotency_key_returns_the_first_job_or_refuses_another_request(database):
     _, factory = database
-    first, created = queue.submit(factory, SCENARIO, idempotency_key="k1")
-    again, created_again = queue.submit(factory, SCENARIO, idempotency_key="k1")
+    first, created = queue.insert(factory, "simulation", SCENARIO, idempotency_key="k1")
+    again, created_again = queue.insert(factory, "simulation", SCENARIO, idempotency_key="k1")
     assert created and not created_again and again.id == first.id
     with pytest.raises(queue.IdempotencyConflict):
-        queue.submit(factory, SCENARIO, priority=3, idempotency_key="k1")
-    other, created_other = queue.submit(factory, SCENARIO, idempotency_key="k2")
+        queue.insert(factory, "simulation", SCENARIO, priority=3, idempotency_key="k1")
+    other, created_other = queue.insert(factory, "simulation", SCENARIO, idempotency_key="k2")
     assert created_other and other.id != first.id
 
 
@@ -155,7 +168,7 @@ def test_racing_retries_of_the_keyless_local_user_make_one_job(database):
 
     def retry(_):
         barrier.wait()
-        return queue.submit(factory, SCENARIO, idempotency_key="race")
+        return queue.insert(factory, "simulation", SCENARIO, idempotency_key="race")
 
     with ThreadPoolExecutor(8) as pool:
         outcomes = list(pool.map(retry, range(8)))
@@ -166,7 +179,7 @@ def test_racing_retries_of_the_keyless_local_user_make_one_job(database):
 
 def test_completion_stores_result_and_artefacts_atomically_and_only_for_the_holder(database):
     _, factory = database
-    job, _ = queue.submit(factory, SCENARIO)
+    job, _ = queue.insert(factory, "simulation", SCENARIO)
     queue.claim(factory, "w", 30)
     artefacts = [queue.ArtefactData("report.pdf", "application/pdf", b"%PDF-1.4 test")]
     assert not queue.complete(factory, job.id, "intruder", summary={}, signals=b"x", sample_rate=1.0,
@@ -206,12 +219,12 @@ def test_one_owner_s_backlog_does_not_starve_another_s_first_job(database):
 
     _, database = database
     (a, _), (b, _) = create_key(database, "a", team="t"), create_key(database, "b", team="t")
-    backlog = [queue.submit(database, SCENARIO, owner_id=a.id, team="t", reuse=False, tags=[str(i)])[0].id
+    backlog = [queue.insert(database, "simulation", SCENARIO, owner_id=a.id, team="t", reuse=False, tags=[str(i)])[0].id
                for i in range(20)]
-    late, _ = queue.submit(database, SCENARIO, owner_id=b.id, team="t", reuse=False)
+    late, _ = queue.insert(database, "simulation", SCENARIO, owner_id=b.id, team="t", reuse=False)
     claimed = [queue.claim(database, "w", 30).id for _ in range(3)]
     assert claimed == [backlog[0], late.id, backlog[1]]
-    urgent, _ = queue.submit(database, SCENARIO, owner_id=a.id, team="t", priority=5, reuse=False)
+    urgent, _ = queue.insert(database, "simulation", SCENARIO, owner_id=a.id, team="t", priority=5, reuse=False)
     assert queue.claim(database, "w", 30).id == urgent.id  # priority still comes first
 
 
@@ -225,12 +238,12 @@ def test_a_cached_result_shares_the_stored_signals_and_pruning_keeps_what_is_sha
     from app.store.models import Blob
 
     _, factory = database
-    first, _ = queue.submit(factory, SCENARIO, report=False)
+    first, _ = queue.insert(factory, "simulation", SCENARIO, report=False)
     queue.claim(factory, "w", 30)
     signals = b"signals " * 10_000
     assert queue.complete(factory, first.id, "w", summary={}, signals=signals, sample_rate=1.0,
                           engine_version=ENGINE_VERSION)
-    copies = [queue.submit(factory, SCENARIO, report=False)[0] for _ in range(5)]
+    copies = [queue.insert(factory, "simulation", SCENARIO, report=False)[0] for _ in range(5)]
     assert all(c.cached_from == first.id and c.status == "succeeded" for c in copies)
     with factory() as session:
         assert session.scalar(select(func.count()).select_from(Blob)) == 1  # one copy, six results
@@ -281,27 +294,27 @@ def test_jobs_added_together_reuse_stored_results_of_their_own_team_only(databas
     from app.jobs import cache
 
     _, factory = database
-    first, _ = queue.submit(factory, SCENARIO, report=False, team="lab")
+    first, _ = queue.insert(factory, "simulation", SCENARIO, report=False, team="lab")
     queue.claim(factory, "w", 30)
     assert queue.complete(factory, first.id, "w", summary={}, signals=b"s", sample_rate=1.0,
                           engine_version=ENGINE_VERSION)
     other = load_scenario({"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01, "seed": 9}})
     monkeypatch.setattr(cache, "HASHES_PER_QUERY", 1)  # one scenario per query: the chunks are joined
-    jobs = [queue.new_job(SCENARIO, team="lab", report=False), queue.new_job(other, team="lab", report=False),
-            queue.new_job(SCENARIO, team="elsewhere", report=False), queue.new_job(SCENARIO, team="lab", report=False)]
+    jobs = [queue.new("simulation", SCENARIO, team="lab", report=False), queue.new("simulation", other, team="lab", report=False),
+            queue.new("simulation", SCENARIO, team="elsewhere", report=False), queue.new("simulation", SCENARIO, team="lab", report=False)]
     with factory() as session, session.begin():
         queue.add_jobs(session, jobs)
     with factory() as session:
         stored = {job.id: session.get(Job, job.id) for job in jobs}
         assert [(stored[j.id].status, stored[j.id].cached_from) for j in jobs] == [
             ("succeeded", first.id), ("queued", None), ("queued", None), ("succeeded", first.id)]
-        assert stored[jobs[0].id].scenario_hash == SCENARIO.content_hash()
+        assert stored[jobs[0].id].input_hash == SCENARIO.content_hash()
 
 
 def test_every_migration_up_and_down_keeps_the_stored_results(database_url):
     from sqlalchemy import text
 
-    revisions = [f"{n:04d}" for n in range(3, 9)]
+    revisions = [f"{n:04d}" for n in range(3, 10)]
     upgrade(database_url, "0002")
     engine = make_engine(database_url)
     with engine.begin() as connection:

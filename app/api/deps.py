@@ -177,15 +177,15 @@ class JobFilter:
     def apply(self, query):
         # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
         if self.defect == "none":
-            query = query.where(Job.scenario.contains('"defects":[]'))
+            query = query.where(Job.args.contains('"defects":[]'))
         elif self.defect:
-            query = query.where(Job.scenario.contains(f'"location":"{self.defect}"'))
+            query = query.where(Job.args.contains(f'"location":"{self.defect}"'))
         if self.bearing:
             try:
                 designation = lookup_bearing(self.bearing).designation
             except KeyError as exc:
                 raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
-            query = query.where(Job.scenario.contains(f'"designation":"{designation}"'))
+            query = query.where(Job.args.contains(f'"designation":"{designation}"'))
         if self.tag:
             query = query.where(Job.tags.contains(json.dumps(self.tag), autoescape=True))
         return query

@@ -35,23 +35,23 @@ def candidates(session: Session, jobs: list[Job], engine_version: str) -> list[J
     one per job (a sweep of 9000 members)."""
     by_team = defaultdict(set)
     for job in jobs:
-        by_team[job.team].add(job.scenario_hash)
+        by_team[job.team].add(job.input_hash)
     found = set()
     for team, hashes in by_team.items():
         hashes = sorted(hashes)
         for start in range(0, len(hashes), HASHES_PER_QUERY):
-            query = (select(Job.scenario_hash).join(Result, Result.job_id == Job.id)
-                     .where(Job.scenario_hash.in_(hashes[start:start + HASHES_PER_QUERY]), *_stored(team, engine_version))
+            query = (select(Job.input_hash).join(Result, Result.job_id == Job.id)
+                     .where(Job.input_hash.in_(hashes[start:start + HASHES_PER_QUERY]), *_stored(team, engine_version))
                      .distinct())
             found.update((team, digest) for (digest,) in session.execute(query))
-    return [job for job in jobs if (job.team, job.scenario_hash) in found]
+    return [job for job in jobs if (job.team, job.input_hash) in found]
 
 
 def reuse(session: Session, job: Job, engine_version: str, now) -> str | None:
     """Copy a stored result to ``job`` (added, not yet committed) if one exists; returns the id
     of the job that ran it (None: nothing reused)."""
     query = (select(Job.id, Job.cached_from).join(Result, Result.job_id == Job.id)
-             .where(Job.scenario_hash == job.scenario_hash, Job.id != job.id, *_stored(job.team, engine_version))
+             .where(Job.input_hash == job.input_hash, Job.id != job.id, *_stored(job.team, engine_version))
              .order_by(Job.finished_at, Job.id).limit(1))
     if job.report:
         query = query.where(Job.report.is_(True))

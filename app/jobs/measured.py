@@ -147,7 +147,7 @@ def stored_reference(factory, job_id: str, with_signals: bool = True):
     from app.store import blobs
     from app.store.models import Job, Result
 
-    columns = [Job.kind, Job.scenario, Result.summary, Result.pruned_at]
+    columns = [Job.kind, Job.args, Result.summary, Result.pruned_at]
     with factory() as session:  # a result exists only for a succeeded job
         row = session.execute(select(*columns).join(Result, Result.job_id == Job.id).where(Job.id == job_id)).first()
         if row is None or row.kind != "simulation" or row.pruned_at is not None:
@@ -156,5 +156,5 @@ def stored_reference(factory, job_id: str, with_signals: bool = True):
     summary = json.loads(row.summary)
     if "analysis" not in summary:
         return None
-    name = json.loads(row.scenario).get("name") or "simulation"
+    name = json.loads(row.args).get("name") or "simulation"
     return stored, summary, f"simulated: {name} (job {job_id[:8]})"

@@ -1,7 +1,9 @@
 """Queue operations on the jobs table; each is one short transaction.
 
-A job moves queued -> running -> succeeded | failed | cancelled.  A worker claims the best queued
-job (highest priority, then the lowest fair rank: the owner with the shortest backlog, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
+A job moves as ``app.store.status.TRANSITIONS`` allows, and only through :func:`transition`, one
+conditional UPDATE.  Nothing here is specific to a kind of job: :mod:`app.jobs.kinds` says how a
+kind's arguments are stored and hashed, whether its results are reused and how it is retried.
+A worker claims the best claimable job (highest priority, then the lowest fair rank: the owner with the shortest backlog, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
 ``FOR UPDATE SKIP LOCKED`` on PostgreSQL (SQLite serialises writers anyway, and ignores it).  The
 claim carries a lease that heartbeats renew; the rescuer re-queues jobs whose lease expired (a
 worker killed, a machine lost) until ``max_attempts``, then fails them with the reason.  Every
@@ -16,17 +18,19 @@ import json
 import uuid
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker, undefer
 
 from app.jobs import cache
-from app.scenario.models import Scenario, canonical_hash
+from app.jobs.kinds import kind_of
 from app.jobs.output import ArtefactData
 from app.store import blobs
 from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Callback, Job, Result
-from app.store.status import DEFAULT_MAX_ATTEMPTS, UNFINISHED, JobStatus
+from app.store.status import DEFAULT_MAX_ATTEMPTS, UNFINISHED, JobStatus, check_transition
+
+WAKE_CHANNEL = "bench_jobs"  # PostgreSQL's NOTIFY channel of a newly claimable job
 
 
 class IdempotencyConflict(ValueError):
@@ -37,33 +41,51 @@ class NotFound(LookupError):
     """No such job."""
 
 
-def request_hash(scenario: Scenario, priority: int, tags: list[str], report: bool = True,
-                 callback_url: str | None = None) -> str:
-    body = json.dumps({"scenario": scenario.canonical_json(), "priority": priority, "tags": sorted(tags),
-                       "report": report, "callback_url": callback_url})
-    return hashlib.sha256(body.encode()).hexdigest()
+def transition(session: Session, source: JobStatus, target: JobStatus, *where, **values) -> list[str]:
+    """The one guarded state change: jobs in ``source`` that match ``where`` move to ``target``
+    with ``values``, in one conditional UPDATE; returns the ids that moved.
+
+    Raises :class:`IllegalTransition` for a change the state table (``store.status.TRANSITIONS``)
+    does not allow.  A job that left ``source`` meanwhile (claimed, finished, rescued) is never
+    overwritten: the condition on the status is part of the UPDATE (River's
+    ``JobSetStateIfRunning``).
+    """
+    check_transition(source, target)
+    return list(session.scalars(update(Job).where(Job.status == source, *where)
+                                .values(status=target, **values).returning(Job.id)))
 
 
-def new_job(scenario: Scenario, **fields) -> Job:
-    """A queued simulation job (not yet added to a session); ``fields`` as for :func:`_queued`."""
-    document = scenario.canonical_json()  # once: the hash is of the same text
-    return _queued(document, canonical_hash(document), **fields)
+def held_by(job_id: str, worker_id: str):
+    """The condition of every change a worker makes to its running job: it still holds it."""
+    return (Job.id == job_id) & (Job.worker_id == worker_id)
 
 
-def _queued(document: str, digest_of_input: str, *, priority: int = 0, tags: list[str] = (),
-            owner_id: str | None = None, team: str | None = None, fair_rank: int = 0,
-            max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True, analysis: bool = True,
-            idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
-            now: datetime | None = None, kind: str = "simulation", content: bytes | None = None) -> Job:
-    """A queued job: ``document`` is the scenario (or an analysis's parameters), ``digest_of_input``
-    its content hash, ``digest`` the request hash of an idempotent submission, ``fair_rank`` its
-    place in its owner's backlog (:func:`unfinished`)."""
-    return Job(id=uuid.uuid4().hex, kind=kind, status=JobStatus.QUEUED, priority=priority, scenario=document,
-               scenario_hash=digest_of_input, tags=json.dumps(list(tags)), owner_id=owner_id, team=team,
-               fair_rank=fair_rank,
-               idempotency_key=idempotency_key, request_hash=digest, attempts=0, max_attempts=max_attempts,
-               progress=0.0, cancel_requested=False, created_at=now or utcnow(), report=report,
-               analysis=analysis, sweep_id=sweep_id, input=content)
+def request_hash(document: str, priority: int, tags: list[str], report: bool = True,
+                 callback_url: str | None = None, content: bytes | None = None) -> str:
+    """What an Idempotency-Key's replay must repeat.  The arguments' key is ``scenario``, as it
+    was before there were kinds, so that hashes stored then still match."""
+    body = {"scenario": document, "priority": priority, "tags": sorted(tags), "report": report,
+            "callback_url": callback_url}
+    if content is not None:
+        body["content"] = hashlib.sha256(content).hexdigest()
+    return hashlib.sha256(json.dumps(body).encode()).hexdigest()
+
+
+def new(kind: str, args, *, content: bytes | None = None, priority: int = 0, tags: list[str] = (),
+        owner_id: str | None = None, team: str | None = None, fair_rank: int = 0,
+        max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True, analysis: bool = True,
+        idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
+        now: datetime | None = None) -> Job:
+    """A queued job of ``kind`` (a :mod:`app.jobs.kinds` name) with validated ``args``, not yet
+    added to a session.  ``content`` is an upload, ``digest`` the request hash of an idempotent
+    submission, ``fair_rank`` its place in its owner's backlog (:func:`unfinished`)."""
+    entry = kind_of(kind)
+    document = entry.serialize(args)
+    return Job(id=uuid.uuid4().hex, kind=kind, status=JobStatus.QUEUED, priority=priority, args=document,
+               input_hash=entry.input_hash(document, content), tags=json.dumps(list(tags)), owner_id=owner_id,
+               team=team, fair_rank=fair_rank, idempotency_key=idempotency_key, request_hash=digest, attempts=0,
+               max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=now or utcnow(),
+               report=report, analysis=analysis, sweep_id=sweep_id, input=content)
 
 
 def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) -> int:
@@ -76,23 +98,19 @@ def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) ->
         return session.scalar(query)
 
 
-def add_job(session: Session, job: Job, reuse: bool = True) -> None:
-    """Add a new job; with ``reuse``, an identical earlier result makes it succeeded at once."""
-    add_jobs(session, [job], reuse)
-
-
 def add_jobs(session: Session, jobs: list[Job], reuse: bool = True) -> None:
-    """Add new jobs in one flush; with ``reuse``, each that has an identical earlier result is
-    succeeded at once (the cache is asked once for all: ``cache.candidates``)."""
+    """Add new jobs in one flush; with ``reuse``, each of a cacheable kind that has an identical
+    earlier result is born succeeded (the cache is asked once for all: ``cache.candidates``)."""
     session.add_all(jobs)
     session.flush()
-    if not reuse:
+    cacheable = [job for job in jobs if kind_of(job.kind).cacheable]
+    if not reuse or not cacheable:
         return
     from app.engine import ENGINE_VERSION
 
-    for job in cache.candidates(session, jobs, ENGINE_VERSION):
+    for job in cache.candidates(session, cacheable, ENGINE_VERSION):
         source = cache.reuse(session, job, ENGINE_VERSION, job.created_at)
-        if source is not None:  # born succeeded
+        if source is not None:  # born succeeded: an initial state, not a transition
             job.status, job.progress, job.started_at, job.finished_at = (
                 JobStatus.SUCCEEDED, 1.0, job.created_at, job.created_at)
             job.cached_from = source
@@ -105,15 +123,16 @@ def add_callback(session: Session, kind: str, subject_id: str, url: str | None) 
                              created_at=utcnow(), attempts=0))
 
 
-def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int = 0, tags: list[str] = (),
-           owner_id: str | None = None, team: str | None = None, idempotency_key: str | None = None,
-           max_attempts: int = DEFAULT_MAX_ATTEMPTS,
-           report: bool = True, reuse: bool = True, callback_url: str | None = None) -> tuple[Job, bool]:
-    """Queue a job; returns (job, created).  A repeated ``idempotency_key`` of the same owner
-    returns the first job if the request is the same, and raises :class:`IdempotencyConflict`
-    if it differs.  With ``reuse`` an identical earlier result is reused (``cached_from``)."""
+def insert(factory: sessionmaker[Session], kind: str, args, *, content: bytes | None = None, priority: int = 0,
+           tags: list[str] = (), owner_id: str | None = None, team: str | None = None,
+           idempotency_key: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True,
+           reuse: bool = True, callback_url: str | None = None) -> tuple[Job, bool]:
+    """Queue a job of ``kind``; returns (job, created).  A repeated ``idempotency_key`` of the
+    same owner returns the first job if the request is the same, and raises
+    :class:`IdempotencyConflict` if it differs.  With ``reuse`` (and a cacheable kind) an
+    identical earlier result is reused (``cached_from``)."""
     tags = list(tags)
-    digest = request_hash(scenario, priority, tags, report, callback_url)
+    digest = request_hash(kind_of(kind).serialize(args), priority, tags, report, callback_url, content)
 
     def existing(session) -> Job | None:
         if idempotency_key is None:
@@ -128,11 +147,12 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
             job = existing(session)
             if job is not None:
                 return job, False
-            job = new_job(scenario, priority=priority, tags=tags, owner_id=owner_id, team=team,
-                          fair_rank=unfinished(session, owner_id), max_attempts=max_attempts,
-                          report=report, idempotency_key=idempotency_key, digest=digest)
-            add_job(session, job, reuse)
+            job = new(kind, args, content=content, priority=priority, tags=tags, owner_id=owner_id, team=team,
+                      fair_rank=unfinished(session, owner_id), max_attempts=max_attempts, report=report,
+                      idempotency_key=idempotency_key, digest=digest)
+            add_jobs(session, [job], reuse)
             add_callback(session, "job", job.id, callback_url)
+            notify(session)
         return job, True
     except IntegrityError:
         # Another request with the same key won the race: it is the job.
@@ -143,50 +163,51 @@ def submit(factory: sessionmaker[Session], scenario: Scenario, *, priority: int 
         return job, False
 
 
-def submit_analysis(factory: sessionmaker[Session], content: bytes, request, *, owner_id: str | None = None,
-                    team: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS) -> Job:
-    """Queue the analysis of an uploaded measurement (``request``: an AnalysisRequest)."""
-    from app.jobs.measured import request_json
-
-    parameters = request_json(request)
-    with transaction(factory) as session:
-        job = _queued(parameters, hashlib.sha256(parameters.encode() + content).hexdigest(), kind="analysis",
-                      content=content, owner_id=owner_id, team=team, fair_rank=unfinished(session, owner_id),
-                      max_attempts=max_attempts, report=request.report)
-        session.add(job)
-    return job
-
-
 def find_idempotent(factory: sessionmaker[Session], owner_id: str | None, idempotency_key: str) -> Job | None:
     with factory() as session:
         return session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
 
 
+def claimable(now: datetime):
+    """The condition of a job a worker may take now: queued, and not scheduled for later."""
+    return (Job.status == JobStatus.QUEUED) & (Job.scheduled_at.is_(None) | (Job.scheduled_at <= now))
+
+
+def has_claimable(factory: sessionmaker[Session]) -> bool:
+    """Whether a job waits to be claimed: a read, so that an idle worker writes nothing."""
+    with factory() as session:
+        return session.scalar(select(Job.id).where(claimable(utcnow())).limit(1)) is not None
+
+
+def notify(session: Session) -> None:
+    """Wake the idle workers once this transaction commits (PostgreSQL's NOTIFY; on SQLite the
+    workers' read of :func:`has_claimable` finds the job)."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text(f"NOTIFY {WAKE_CHANNEL}"))
+
+
 def claim(factory: sessionmaker[Session], worker_id: str, lease_seconds: float) -> Job | None:
-    """Atomically take the next queued job for ``worker_id``; None when the queue is empty."""
+    """Atomically take the next claimable job for ``worker_id``; None when there is none."""
     now = utcnow()
     candidate = (
-        select(Job.id).where(Job.status == JobStatus.QUEUED)
+        select(Job.id).where(claimable(now))
         .order_by(Job.priority.desc(), Job.fair_rank, Job.created_at, Job.id).limit(1)
         .with_for_update(skip_locked=True).scalar_subquery()
     )
     with transaction(factory) as session:
-        job_id = session.scalar(
-            update(Job).where(Job.id == candidate, Job.status == JobStatus.QUEUED)
-            .values(status=JobStatus.RUNNING, worker_id=worker_id, attempts=Job.attempts + 1, started_at=now,
-                    lease_expires_at=now + timedelta(seconds=lease_seconds), progress=0.0)
-            .returning(Job.id)
-        )
-        return session.get(Job, job_id, options=[undefer(Job.input)]) if job_id else None
+        moved = transition(session, JobStatus.QUEUED, JobStatus.RUNNING, Job.id == candidate,
+                           worker_id=worker_id, attempts=Job.attempts + 1, started_at=now, scheduled_at=None,
+                           lease_expires_at=now + timedelta(seconds=lease_seconds), progress=0.0)
+        return session.get(Job, moved[0], options=[undefer(Job.input)]) if moved else None
 
 
 def heartbeat(factory: sessionmaker[Session], job_id: str, worker_id: str, progress: float,
               lease_seconds: float) -> bool:
     """Renew the lease and record progress; False when the worker should stop (the job was
-    cancelled, or its lease was lost to the rescuer)."""
+    cancelled, or its lease was lost to the rescuer).  Not a change of state."""
     with transaction(factory) as session:
         cancel = session.scalar(
-            update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
+            update(Job).where(held_by(job_id, worker_id), Job.status == JobStatus.RUNNING)
             .values(progress=progress, lease_expires_at=utcnow() + timedelta(seconds=lease_seconds))
             .returning(Job.cancel_requested)
         )
@@ -194,36 +215,35 @@ def heartbeat(factory: sessionmaker[Session], job_id: str, worker_id: str, progr
 
 
 def rescue_expired(factory: sessionmaker[Session]) -> tuple[int, int]:
-    """Re-queue running jobs whose lease expired, or fail those out of attempts.
-
-    Returns (re-queued, failed).
-    """
+    """Running jobs whose lease expired (their worker was killed, ran out of memory, lost its
+    machine): cancelled if that was asked, failed once out of attempts, else queued again after
+    their kind's back-off (``RetryPolicy.delay``).  Returns (re-queued, failed)."""
     now = utcnow()
-    expired = (Job.status == JobStatus.RUNNING) & (Job.lease_expires_at < now)
+    expired = (Job.lease_expires_at < now,)
     with transaction(factory) as session:
-        # A job whose cancellation was pending is cancelled, not re-run.
-        session.execute(update(Job).where(expired, Job.cancel_requested.is_(True))
-                        .values(status=JobStatus.CANCELLED, finished_at=now, worker_id=None,
-                                error="cancelled while running (its worker stopped answering)"))
-        failed = session.execute(
-            update(Job).where(expired, Job.attempts >= Job.max_attempts)
-            .values(status=JobStatus.FAILED, finished_at=now, worker_id=None,
-                    error="the worker stopped answering (lease expired) on every attempt")
-        ).rowcount
-        requeued = session.execute(
-            update(Job).where(expired, Job.attempts < Job.max_attempts)
-            .values(status=JobStatus.QUEUED, worker_id=None, lease_expires_at=None, progress=0.0)
-        ).rowcount
-    return requeued, failed
+        transition(session, JobStatus.RUNNING, JobStatus.CANCELLED, *expired, Job.cancel_requested.is_(True),
+                   finished_at=now, worker_id=None,
+                   error="cancelled while running (its worker stopped answering)")
+        failed = transition(session, JobStatus.RUNNING, JobStatus.FAILED, *expired,
+                            Job.attempts >= Job.max_attempts, finished_at=now, worker_id=None,
+                            error="the worker stopped answering (lease expired) on every attempt")
+        rows = session.execute(select(Job.id, Job.kind, Job.attempts)
+                               .where(Job.status == JobStatus.RUNNING, *expired, Job.attempts < Job.max_attempts)
+                               .with_for_update(skip_locked=True)).all()
+        requeued = 0
+        for row in rows:  # a few at a time: each gets its kind's delay
+            delay = kind_of(row.kind).retry.delay(row.attempts)
+            requeued += len(transition(session, JobStatus.RUNNING, JobStatus.QUEUED, Job.id == row.id, *expired,
+                                       worker_id=None, lease_expires_at=None, progress=0.0,
+                                       scheduled_at=now + timedelta(seconds=delay),
+                                       error="the worker stopped answering (lease expired); run again"))
+    return requeued, len(failed)
 
 
-def _finish(session: Session, job_id: str, worker_id: str, status: str, error: str | None = None) -> bool:
-    return session.scalar(
-        update(Job).where(Job.id == job_id, Job.worker_id == worker_id, Job.status == JobStatus.RUNNING)
-        .values(status=status, finished_at=utcnow(), lease_expires_at=None, error=error,
-                progress=1.0 if status == JobStatus.SUCCEEDED else Job.progress)
-        .returning(Job.id)
-    ) is not None
+def _finish(session: Session, job_id: str, worker_id: str, target: JobStatus, error: str | None = None) -> bool:
+    return bool(transition(session, JobStatus.RUNNING, target, held_by(job_id, worker_id),
+                           finished_at=utcnow(), lease_expires_at=None, error=error,
+                           progress=1.0 if target == JobStatus.SUCCEEDED else Job.progress))
 
 
 def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, summary: dict, signals: bytes,
@@ -261,21 +281,25 @@ def fail(factory: sessionmaker[Session], job_id: str, worker_id: str, error: str
         return _finish(session, job_id, worker_id, JobStatus.FAILED, error)
 
 
+def retry(factory: sessionmaker[Session], job_id: str, worker_id: str, error: str, delay: float) -> bool:
+    """Queue a running job again after a transient error, not to be claimed for ``delay``
+    seconds; the attempt counts.  False if the worker no longer holds it."""
+    with transaction(factory) as session:
+        return bool(transition(session, JobStatus.RUNNING, JobStatus.QUEUED, held_by(job_id, worker_id),
+                               worker_id=None, lease_expires_at=None, progress=0.0, error=error,
+                               scheduled_at=utcnow() + timedelta(seconds=delay)))
+
+
 def release(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
     """Hand a running job back to the queue (the worker is shutting down); the attempt does not count.
     A job whose cancellation is pending is cancelled instead."""
+    held = held_by(job_id, worker_id)
     with transaction(factory) as session:
-        held = (Job.id == job_id) & (Job.worker_id == worker_id) & (Job.status == JobStatus.RUNNING)
-        if session.scalar(update(Job).where(held, Job.cancel_requested.is_(True))
-                          .values(status=JobStatus.CANCELLED, finished_at=utcnow(), error="cancelled while running")
-                          .returning(Job.id)):
+        if transition(session, JobStatus.RUNNING, JobStatus.CANCELLED, held, Job.cancel_requested.is_(True),
+                      finished_at=utcnow(), error="cancelled while running"):
             return True
-        return session.scalar(
-            update(Job).where(held)
-            .values(status=JobStatus.QUEUED, worker_id=None, lease_expires_at=None, progress=0.0,
-                    attempts=Job.attempts - 1)
-            .returning(Job.id)
-        ) is not None
+        return bool(transition(session, JobStatus.RUNNING, JobStatus.QUEUED, held, worker_id=None,
+                               lease_expires_at=None, progress=0.0, attempts=Job.attempts - 1))
 
 
 def mark_cancelled(factory: sessionmaker[Session], job_id: str, worker_id: str) -> bool:
@@ -287,9 +311,8 @@ def mark_cancelled(factory: sessionmaker[Session], job_id: str, worker_id: str) 
 def cancel_where(session: Session, selected) -> None:
     """Cancel the queued jobs that ``selected`` (a condition on Job) picks at once, and ask the
     workers of the running ones to stop.  Finished jobs are left as they are."""
-    # Conditional updates: a job claimed or finished meanwhile is never overwritten.
-    session.execute(update(Job).where(selected, Job.status == JobStatus.QUEUED)
-                    .values(status=JobStatus.CANCELLED, finished_at=utcnow()))
+    transition(session, JobStatus.QUEUED, JobStatus.CANCELLED, selected, finished_at=utcnow())
+    # A request, not a change of state: the worker stops at its next checkpoint.
     session.execute(update(Job).where(selected, Job.status == JobStatus.RUNNING).values(cancel_requested=True))
 
 

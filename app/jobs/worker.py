@@ -3,7 +3,9 @@
 ``bench worker --concurrency N`` runs the supervisor.  Each worker process takes jobs one at a time,
 renews its lease from a heartbeat thread for as long as a job runs, stops when the job is cancelled,
 and exits after ``max_jobs`` jobs to be replaced (so no per-process cache or leak grows without
-bound).  On SIGTERM a worker stops its job at the job's next checkpoint and hands it back.
+bound).  On SIGTERM a worker stops its job at the job's next checkpoint and hands it back.  The
+supervisor, one per host, is also the rescuer: once a second it re-queues the jobs whose lease
+expired (``queue.rescue_expired``), so that N workers do not each run it.
 
 The database may go away (a PostgreSQL restart, a network cut): every database call of a worker is
 retried with back-off until it answers again, and a result that cannot be stored before its lease
@@ -21,17 +23,18 @@ import threading
 import time
 import traceback
 import uuid
+from enum import StrEnum
 
 from app.core.config import Settings, get_settings
 from app.core.processes import single_threaded_children
 from app.jobs import queue, registry
+from app.jobs.kinds import kind_of
 from app.jobs.output import JobStopped
+from app.jobs.wakeup import Wakeup
 from app.store.db import DATABASE_UNAVAILABLE, persist
-from app.store.status import JobStatus
 
 log = logging.getLogger("bench.worker")
 HEARTBEAT_SECONDS = 1.0
-IDLE_SLEEP = 0.05  # s between claims on an empty queue: the latency floor of a job
 PRUNE_INTERVAL = 3600.0  # s between two retention passes of a supervisor
 
 
@@ -39,20 +42,32 @@ def worker_identity(host: str | None = None) -> str:
     return f"{host or socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:6]}"
 
 
-def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_done: int = 0) -> str:
-    """Run a claimed job to its end with its kind's handler (:mod:`app.jobs.handlers`); returns
-    the final status ("lost" when the job was no longer this worker's to record).
+class Outcome(StrEnum):
+    """How :func:`run_one` left a job."""
+
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+    RELEASED = "released"  # handed back to the queue: the worker is shutting down
+    RETRYING = "retrying"  # queued again after a transient error, at a later time
+    LOST = "lost"  # no longer this worker's to record (its lease expired and the rescuer took it)
+
+
+def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_done: int = 0) -> Outcome:
+    """Run a claimed job to its end with its kind's handler (:mod:`app.jobs.kinds`) and record how.
 
     A heartbeat thread renews the lease every HEARTBEAT_SECONDS for the whole job, analysis and
     report rendering included, reports the context's progress, and raises the stop flag when the
     job is cancelled or lost; the handler's checkpoints read that flag, the worker's shutdown and
-    the job's wall-time limit.
+    the job's wall-time limit.  An exception the kind's retry policy calls transient queues the
+    job again after its back-off while attempts remain; any other fails it at once.
     """
-    from app.jobs.handlers import HANDLERS, JobContext
+    from app.jobs.handlers import JobContext
 
+    kind = kind_of(job.kind)
     lost = threading.Event()
     finished = threading.Event()
-    context = JobContext(factory, lambda: lost.is_set() or stopping(), settings.job_time_limit)
+    context = JobContext(factory, lambda: lost.is_set() or stopping(), settings.job_time_limit, settings)
 
     def beat():
         while not finished.wait(HEARTBEAT_SECONDS):
@@ -71,39 +86,41 @@ def run_one(factory, job, worker_id: str, settings: Settings, stopping, jobs_don
     heart = threading.Thread(target=beat, name=f"heartbeat-{job.id[:8]}", daemon=True)
     heart.start()
 
-    def stored(call, what: str) -> bool:
-        return persist(call, f"{what} job {job.id}")
+    def record(call, what: str, outcome: Outcome) -> Outcome:
+        # Each store returns False when the job is no longer this worker's (its lease was lost to
+        # the rescuer while the machine was too busy to beat): then the job is lost here.
+        return outcome if persist(call, f"{what} job {job.id}") else Outcome.LOST
 
     try:
-        output = HANDLERS[job.kind](job, context)
+        output = kind.run(job, context)
     except JobStopped:
         finished.set()
-        # Each store returns False when the job is no longer this worker's (its lease was lost to
-        # the rescuer while the machine was too busy to beat): then the job is "lost" here.
         if context.timed_out:
             limit = f"stopped: the job ran over its wall-time limit of {settings.job_time_limit:g} s"
-            held = stored(lambda: queue.fail(factory, job.id, worker_id, f"{limit} (BENCH_JOB_TIME_LIMIT)"), "fail")
-            return JobStatus.FAILED if held else "lost"
+            return record(lambda: queue.fail(factory, job.id, worker_id, f"{limit} (BENCH_JOB_TIME_LIMIT)"),
+                          "fail", Outcome.FAILED)
         if stopping():
-            held = stored(lambda: queue.release(factory, job.id, worker_id), "release")
-            return JobStatus.QUEUED if held else "lost"
-        held = stored(lambda: queue.mark_cancelled(factory, job.id, worker_id), "cancel")
-        return JobStatus.CANCELLED if held else "lost"
-    except Exception as exc:  # the job fails, the worker lives on
+            return record(lambda: queue.release(factory, job.id, worker_id), "release", Outcome.RELEASED)
+        return record(lambda: queue.mark_cancelled(factory, job.id, worker_id), "cancel", Outcome.CANCELLED)
+    except Exception as exc:  # the job fails or is retried, the worker lives on
         finished.set()
-        log.warning("job %s failed: %s", job.id, exc, extra={"job_id": job.id, "worker_id": worker_id})
-        log.debug("%s", traceback.format_exc())
         error = f"{exc.__class__.__name__}: {exc}"
-        held = stored(lambda: queue.fail(factory, job.id, worker_id, error), "fail")
-        return JobStatus.FAILED if held else "lost"
+        log.debug("%s", traceback.format_exc())
+        if kind.retry.is_transient(exc) and job.attempts < job.max_attempts:
+            delay = kind.retry.delay(job.attempts)
+            log.warning("job %s: transient error, retried in %.0f s: %s", job.id, delay, exc,
+                        extra={"job_id": job.id, "worker_id": worker_id})
+            return record(lambda: queue.retry(factory, job.id, worker_id, f"{error} (retried)", delay),
+                          "retry", Outcome.RETRYING)
+        log.warning("job %s failed: %s", job.id, exc, extra={"job_id": job.id, "worker_id": worker_id})
+        return record(lambda: queue.fail(factory, job.id, worker_id, error), "fail", Outcome.FAILED)
     finally:
         finished.set()
         heart.join()
-    done = stored(lambda: queue.complete(factory, job.id, worker_id, summary=output.summary,
+    return record(lambda: queue.complete(factory, job.id, worker_id, summary=output.summary,
                                          signals=output.signals, sample_rate=output.sample_rate,
                                          engine_version=output.engine_version, artefacts=output.artefacts),
-                  "complete")
-    return JobStatus.SUCCEEDED if done else "lost"
+                  "complete", Outcome.SUCCEEDED)
 
 
 def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> None:
@@ -134,15 +151,17 @@ def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> No
         return
     log.info("worker started", extra={"worker_id": worker_id})
     done, last_seen = 0, 0.0
+    wakeup = Wakeup(database_url)
 
     def next_job():
-        # The registry and the rescue of expired leases once a second, not before every claim:
-        # each is a write transaction (the time between 0.2 s sweep members fell from 10 to 8.7 ms).
+        # The registry once a second, not before every claim (a write); the claim, a write, only
+        # once a read has seen a claimable job: an idle worker writes once a second.
         nonlocal last_seen
         if time.monotonic() - last_seen > HEARTBEAT_SECONDS:
             registry.seen(factory, worker_id, None, done)
-            queue.rescue_expired(factory)
             last_seen = time.monotonic()
+        if not queue.has_claimable(factory):
+            return None
         return queue.claim(factory, worker_id, settings.lease_seconds)
 
     while not stopping() and done < max_jobs:
@@ -151,13 +170,15 @@ def worker_main(database_url: str, max_jobs: int, host: str | None = None) -> No
         except DATABASE_UNAVAILABLE:
             break  # stopping while the database is away
         if job is None:
-            time.sleep(IDLE_SLEEP)
+            wakeup.wait()
             continue
         started = time.monotonic()
-        status = run_one(factory, job, worker_id, settings, stopping, done)
+        outcome = run_one(factory, job, worker_id, settings, stopping, done)
         done += 1
-        log.info("job %s %s", job.id, status, extra={"job_id": job.id, "worker_id": worker_id, "status": status,
-                                                     "seconds": round(time.monotonic() - started, 3)})
+        log.info("job %s %s", job.id, outcome, extra={"job_id": job.id, "worker_id": worker_id,
+                                                      "status": str(outcome),
+                                                      "seconds": round(time.monotonic() - started, 3)})
+    wakeup.close()
     try:
         registry.stopped(factory, worker_id)
     except DATABASE_UNAVAILABLE:
@@ -202,13 +223,19 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
                                lambda: stopping["flag"]),
                          kwargs={"allow_private": settings.webhook_allow_private}).start()
     procs: list[multiprocessing.Process] = []
-    next_housekeeping = 0.0
+    next_housekeeping = next_rescue = 0.0
     while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too
         procs = [p for p in procs if p.is_alive()]
         while len(procs) < concurrency and not stopping["flag"]:
             p = context.Process(target=worker_main, args=(database_url, max_jobs, host), daemon=False)
             p.start()
             procs.append(p)
+        if time.monotonic() > next_rescue:
+            next_rescue = time.monotonic() + HEARTBEAT_SECONDS
+            try:
+                queue.rescue_expired(factory)
+            except DATABASE_UNAVAILABLE as exc:
+                log.warning("rescue postponed: %s", str(exc).splitlines()[0][:200])
         if time.monotonic() > next_housekeeping:
             try:
                 housekeeping(factory, settings)

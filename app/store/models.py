@@ -44,8 +44,10 @@ class Job(Base):
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     status: Mapped[str] = mapped_column(String(16), default=JobStatus.QUEUED)
     priority: Mapped[int] = mapped_column(Integer, default=0)
-    scenario: Mapped[str] = mapped_column(Text)  # canonical JSON
-    scenario_hash: Mapped[str] = mapped_column(String(64), index=True)
+    # The kind's arguments as canonical JSON (a simulation's scenario, an analysis's parameters),
+    # and the content hash of everything the job's output depends on (the result cache's key).
+    args: Mapped[str] = mapped_column(Text)
+    input_hash: Mapped[str] = mapped_column(String(64), index=True)
     tags: Mapped[str] = mapped_column(Text, default="[]")  # JSON list
     owner_id: Mapped[str | None] = mapped_column(ForeignKey("api_keys.id"), nullable=True)
     idempotency_key: Mapped[str | None] = mapped_column(String(200), nullable=True)
@@ -61,8 +63,9 @@ class Job(Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     kind: Mapped[str] = mapped_column(String(16), default="simulation", server_default="simulation")
-    # simulation: ``scenario`` is the canonical scenario; analysis: it is the AnalysisRequest and
-    # ``input`` the uploaded measurement.  The blobs (this, signals, artefact content) are deferred:
+    # A retried job is not claimed before this (None: at once).
+    scheduled_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
+    # An analysis's ``input`` is the uploaded measurement.  The blobs (this, signals, artefact content) are deferred:
     # loaded only where a query asks for them (undefer, or the column selected).
     input: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)
     report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures

@@ -36,7 +36,7 @@ def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: s
         session.add(sweep)
         session.flush()
         backlog = queue.unfinished(session, owner_id)
-        jobs = [queue.new_job(m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
+        jobs = [queue.new("simulation", m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
                               team=team, fair_rank=rank, max_attempts=max_attempts, report=request.report,
                               analysis=request.analysis, sweep_id=sweep.id, now=now)
                 for rank, m in enumerate(members, start=backlog)]
@@ -44,6 +44,7 @@ def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: s
         session.add_all([SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
                                      values=json.dumps(m.values)) for job, m in zip(jobs, members)])
         queue.add_callback(session, "sweep", sweep.id, request.callback_url)
+        queue.notify(session)
     return sweep
 
 
@@ -100,7 +101,7 @@ def outcomes(factory: sessionmaker[Session], sweep_id: str) -> list:
     (one query: the summaries are small, the signals are not read)."""
     from app.reports.sweep import MemberOutcome
 
-    query = (select(SweepMember, Job.scenario, Job.status, Result.summary)
+    query = (select(SweepMember, Job.args, Job.status, Result.summary)
              .join(Job, Job.id == SweepMember.job_id).outerjoin(Result, Result.job_id == Job.id)
              .where(SweepMember.sweep_id == sweep_id).order_by(SweepMember.member, SweepMember.repetition))
     with factory() as session:
@@ -147,7 +148,7 @@ def stored_rows(factory, entries: list[tuple], channels: list[str] | None):
             raise DatasetError(f"the signals of job {job_id} were pruned by the retention policy")
         return signals.read(blob).channels
 
-    outputs = [json.loads(job.scenario)["outputs"] for job, *_ in entries]
+    outputs = [json.loads(job.args)["outputs"] for job, *_ in entries]
     if channels is None:  # the channels every member has, in the first member's order
         channels = [c for c in outputs[0] if all(c in o for o in outputs)]
     with factory() as session:
@@ -157,6 +158,6 @@ def stored_rows(factory, entries: list[tuple], channels: list[str] | None):
 
     def rows():
         for job, member, repetition, values in entries:
-            yield labels(json.loads(job.scenario), job.id, member, repetition, values), signals_of(job.id)
+            yield labels(json.loads(job.args), job.id, member, repetition, values), signals_of(job.id)
 
     return channels, attrs, rows()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, Response
@@ -59,8 +60,9 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
         message = ("the shaft speed is needed: give speed_hz, or upload a file that holds it (an omega column, "
                    "a speed or rpm scalar such as CWRU's X<nnn>RPM)")
         raise Problem(422, f"speed_hz: {message}", [{"field": "speed_hz", "message": message}])
-    job = await run_in_threadpool(queue.submit_analysis, factory, content, params, owner_id=caller.id,
-                                  team=caller.team, max_attempts=settings.max_attempts)
+    job, _ = await run_in_threadpool(partial(queue.insert, factory, "analysis", params, content=content,
+                                             owner_id=caller.id, team=caller.team,
+                                             max_attempts=settings.max_attempts, report=params.report))
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return JobView.of(job)
 

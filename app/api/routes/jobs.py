@@ -68,9 +68,10 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
     if not replay:  # a retried submission is answered even at the limit
         admit(factory, caller, settings, jobs=1, priority=payload.priority)
     try:
-        job, _ = queue.submit(factory, scenario, priority=payload.priority, tags=payload.tags, owner_id=caller.id,
-                              team=caller.team, idempotency_key=idempotency_key, max_attempts=settings.max_attempts,
-                              report=payload.report, reuse=payload.cache, callback_url=payload.callback_url)
+        job, _ = queue.insert(factory, "simulation", scenario, priority=payload.priority, tags=payload.tags,
+                              owner_id=caller.id, team=caller.team, idempotency_key=idempotency_key,
+                              max_attempts=settings.max_attempts, report=payload.report, reuse=payload.cache,
+                              callback_url=payload.callback_url)
     except queue.IdempotencyConflict as exc:
         raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
     return job

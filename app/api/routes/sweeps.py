@@ -99,7 +99,7 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
                       filename: str) -> FileResponse:
     """Write the dataset to a temporary file, member by member, and stream it from there."""
     wanted = [c for c in channels.split(",") if c and c != "time"] if channels else None
-    known = set(json.loads(entries[0][0].scenario)["outputs"])
+    known = set(json.loads(entries[0][0].args)["outputs"])
     if wanted and (unknown := [c for c in wanted if c not in known]):
         raise Problem(422, f"channels: unknown {', '.join(unknown)}", [{"field": "channels", "message": "unknown"}])
     names, stored_attrs, rows = service.stored_rows(factory, entries, wanted)

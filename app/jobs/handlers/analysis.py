@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from app import signals
-from app.core.config import get_settings
 from app.jobs.handlers.context import JobContext
 from app.jobs.handlers.rendering import render_artefacts
 from app.jobs.measured import AnalysisRequest, analyse_upload, stored_reference
@@ -13,10 +12,10 @@ from app.jobs.output import JobOutput
 
 
 def run(job, context: JobContext) -> JobOutput:
-    """The job's upload (``job.input``) analysed with its parameters (``job.scenario``)."""
-    request = AnalysisRequest.model_validate_json(job.scenario)
+    """The job's upload (``job.input``) analysed with its parameters (``job.args``)."""
+    request = AnalysisRequest.model_validate_json(job.args)
     reference = stored_reference(context.factory, request.compare_with) if request.compare_with else None
-    return run_analysis(job.input, request, reference, context.checkpoint, get_settings().max_upload_values)
+    return run_analysis(job.input, request, reference, context.checkpoint, context.settings.max_upload_values)
 
 
 def reference_analysis(stored: bytes, summary: dict):

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.core.config import Settings
 from app.jobs.output import JobStopped
 
 
@@ -16,7 +17,8 @@ class JobContext:
     """Progress and stopping for one job.
 
     ``stop_requested()`` is true once the job was cancelled or lost (the heartbeat says so) or its
-    worker is shutting down; ``time_limit`` (s of wall time from ``started``) ends it too.  A
+    worker is shutting down; ``time_limit`` (s of wall time from ``started``) ends it too.
+    ``settings`` are the worker's, passed down (a handler reads no environment).  A
     handler calls :meth:`checkpoint` between its stages, and a long computation's own callback
     (the simulation's progress callback, the analysis' ``checkpoint`` argument) calls it within.
     """
@@ -24,6 +26,7 @@ class JobContext:
     factory: sessionmaker[Session]
     stop_requested: Callable[[], bool]
     time_limit: float
+    settings: Settings
     started: float = field(default_factory=time.monotonic)
     progress: float = 0.0
     timed_out: bool = False

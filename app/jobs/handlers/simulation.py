@@ -21,7 +21,7 @@ def run(job, context: JobContext) -> JobOutput:
         context.progress = SIMULATION_SHARE * fraction
         return False if context.should_stop() else None
 
-    return run_scenario(json.loads(job.scenario), progress, report=job.report, analyse=job.analysis,
+    return run_scenario(json.loads(job.args), progress, report=job.report, analyse=job.analysis,
                         checkpoint=context.checkpoint)
 
 
