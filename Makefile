@@ -3,11 +3,12 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
-# Optional dependency groups to install: the tests' by default; none in the service image.
-EXTRAS ?= test
+# Optional dependency groups to install: the tests' and the linters' by default; none in the
+# service image.
+EXTRAS ?= test,lint
 SPEC := .$(if $(EXTRAS),[$(EXTRAS)])
 
-.PHONY: install kernels system-packages run test bench figures clean
+.PHONY: install kernels system-packages run test test-fast lint bench figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required"'
@@ -47,6 +48,16 @@ system-packages:
 
 test: kernels system-packages
 	$(PY) -m pytest -q
+
+# The tests without the real service, the browser and the slow campaigns: the quick loop while
+# changing code (make test, which CI runs, is the whole suite).
+test-fast: kernels
+	$(PY) -m pytest -q -m "not slow and not service and not browser"
+
+# ruff (pyflakes, pycodestyle, import order) on the code and the tests; mypy on app/.
+lint: install
+	$(VENV)/bin/ruff check app tests benchmarks docs
+	$(VENV)/bin/mypy
 
 bench: install
 	$(PY) benchmarks/engine_speed.py

@@ -16,6 +16,7 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
+from typing import Any
 
 from app.analysis.units import DEFAULT_UNIT, UNITS, normalise_unit
 
@@ -199,11 +200,11 @@ def cmd_analyze(args: argparse.Namespace) -> None:
     from app.analysis.readers import ChannelError, read_signal
 
     entry = _bearing_of(args)
-    band = "kurtogram"
+    band: str | tuple[float, float] | None = "kurtogram"
     if args.full_band:
         band = None
     elif args.band:
-        band = tuple(args.band)
+        band = (args.band[0], args.band[1])
     try:
         signal = read_signal(args.signal, args.channel, args.sample_rate)
     except ChannelError as exc:
@@ -254,7 +255,7 @@ def cmd_frequencies(args: argparse.Namespace) -> None:
         entry = lookup_bearing(args.bearing)
     except KeyError as exc:
         raise CliError(exc.args[0]) from None
-    geometry = {
+    geometry: dict[str, Any] = {
         "n_balls": args.n_balls or entry.n_balls,
         "ball_diameter": args.ball_diameter or entry.ball_diameter,
         "pitch_diameter": args.pitch_diameter or entry.pitch_diameter,

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import httpx
@@ -88,7 +88,7 @@ class BenchClient:
             return response
         raise AssertionError("unreachable")
 
-    def submit(self, scenario: dict, *, priority: int = 0, tags: list[str] = (), report: bool = True,
+    def submit(self, scenario: dict, *, priority: int = 0, tags: Sequence[str] = (), report: bool = True,
                cache: bool = True, callback_url: str | None = None, idempotency_key: str | None = None) -> Job:
         """Queue a simulation of ``scenario`` (a dict as in docs/scenario.md); returns its Job."""
         body = {"scenario": scenario, "priority": priority, "tags": list(tags), "report": report, "cache": cache}
@@ -211,7 +211,8 @@ class Sweep(_Resource):
                 partial: bool = False) -> Path:
         """Write the dataset (HDF5 or NPZ: every member's signals and a label table) to ``path``."""
         path = Path(path)
-        params = {"format": fmt, "partial": partial, **({"channels": ",".join(channels)} if channels else {})}
+        params: dict[str, str | bool] = {"format": fmt, "partial": partial,
+                                         **({"channels": ",".join(channels)} if channels else {})}
         with self.client._http.stream("GET", f"/v1/sweeps/{self.id}/dataset", params=params) as response:
             if response.status_code >= 400:
                 response.read()

@@ -130,7 +130,7 @@ def _array(archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
             raise SignalsFileError(f"{info.filename}: its header declares {size} bytes, the entry holds "
                                    f"{info.file_size}")
         data = bytearray(size)  # writable, as np.load's arrays are
-        got = entry.readinto(data)
+        got = entry.readinto(data)  # type: ignore[attr-defined]  # ZipFile.open's ZipExtFile has it
         if got != size:
             raise SignalsFileError(f"{info.filename}: truncated ({got} of {size} bytes)")
     return np.frombuffer(data, dtype=dtype).reshape(shape, order="F" if fortran else "C")

@@ -19,10 +19,15 @@ import numpy as np
 from numba import njit
 
 from app.engine.exponential import add_forcing, product, remainder
-from app.engine.layout import M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2
 from app.engine.kernel import (
-    contact_forces_at, derivatives_inline, forces_and_rig, new_aux, profile_value, record_sample,
+    contact_forces_at,
+    derivatives_inline,
+    forces_and_rig,
+    new_aux,
+    profile_value,
+    record_sample,
 )
+from app.engine.layout import M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2
 from app.engine.model import build_model
 from app.engine.splitting import exponential_operators, linear_part
 from app.scenario import load_scenario

@@ -156,7 +156,8 @@ def slip_spread(rows):
         spacing = np.diff(starts)[1:-1]
         angle = load_scenario(scenario).bearing.slip.slip_angle(n_balls)
         theory = angle * math.sqrt(1 / 6) / 2 / (2 * math.pi / n_balls)
-        given = f"angle {slip['angle']:g} rad" if "angle" in slip else f"spread {100 * slip.get('spread', 0.015):g} % ({angle:.3f} rad)"
+        spread = f"spread {100 * slip.get('spread', 0.015):g} % ({angle:.3f} rad)"
+        given = f"angle {slip['angle']:g} rad" if "angle" in slip else spread
         rows.append((f"random slip, {n_balls} balls, {given}: spread of the impact spacing",
                      f"{100 * theory:.2f} %", "", f"{100 * np.std(spacing) / np.mean(spacing):.2f} %",
                      f"{100 * (np.std(spacing) / np.mean(spacing) / theory - 1):+.1f} %"))

@@ -2,7 +2,6 @@
 a simulation; a malformed upload is refused at once."""
 
 import io
-
 import json
 import lzma
 from pathlib import Path
@@ -15,6 +14,8 @@ from scipy.io import wavfile
 
 from app.engine import simulate
 from tests.service import start_server, stop_server, wait_for
+
+pytestmark = pytest.mark.service
 
 MEASURED = {"defects": [{"location": "inner"}], "operation": {"mode": "prescribed"},
             "simulation": {"duration": 1.5, "sample_rate": 20000, "seed": 4}, "noise": {"snr_db": 10}}
@@ -88,7 +89,8 @@ def test_a_mat_upload_with_a_bearing_by_its_geometry_and_the_speed_of_the_file(b
     struct_layout = mat_bytes({"bearing": {"gs": x, "sr": 20000.0, "rate": 10.0, "load": 0.0}})
     text = "\n".join(f"{a:.6f}\t{b:.9g}" for a, b in zip(t, x)).encode()  # tab-separated, no header
     with httpx.Client(base_url=base, timeout=60) as c:
-        for fmt, content, extra in (("mat", struct_layout, {}), ("tsv", text, {"speed_hz": 10, "channel": "1", "sample_rate": 20000})):
+        text_parameters = {"speed_hz": 10, "channel": "1", "sample_rate": 20000}
+        for fmt, content, extra in (("mat", struct_layout, {}), ("tsv", text, text_parameters)):
             submitted = c.post("/v1/analyses", params={"format": fmt, **PAPER, "unit": "g", "report": False, **extra},
                                content=content)
             assert submitted.status_code == 202, submitted.text

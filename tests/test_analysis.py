@@ -3,11 +3,17 @@
 import numpy as np
 import pytest
 
-from app.analysis.faults import DEFECT_FAMILIES
 from app.analysis import (
-    AnalysisError, analyze, analyze_result, bandpass, fast_kurtogram, prewhiten, signal_metrics,
+    AnalysisError,
+    analyze,
+    analyze_result,
+    bandpass,
+    fast_kurtogram,
+    prewhiten,
+    signal_metrics,
     squared_envelope_spectrum,
 )
+from app.analysis.faults import DEFECT_FAMILIES
 from app.engine import fault_frequencies, simulate
 from app.scenario import lookup_bearing
 

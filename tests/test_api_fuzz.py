@@ -9,8 +9,11 @@ import sys
 from pathlib import Path
 
 import httpx
+import pytest
 
 from tests.service import create_key, start_server, stop_server, wait_for
+
+pytestmark = pytest.mark.service
 
 # Refusing a schema-valid value is right where the value is unknown: a bearing designation not in
 # the catalog, a channel name the result does not have (422 with the field).  All else is checked.

@@ -6,7 +6,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 

@@ -9,6 +9,8 @@ import pytest
 from app.client import BenchClient, BenchError, JobFailed
 from tests.service import create_key, start_server, stop_server
 
+pytestmark = pytest.mark.service
+
 SCENARIO = {"name": "client test", "defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
             "simulation": {"duration": 1.0, "sample_rate": 20000}, "outputs": ["acc_sensor", "acc_x"]}
 

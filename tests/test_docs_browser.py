@@ -14,6 +14,8 @@ import pytest
 from app.scenario.models import Scenario
 from tests.service import create_key, start_server, stop_server
 
+pytestmark = pytest.mark.browser
+
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 pytestmark = pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER),
                                 reason="Debian's chromium and chromium-driver are not installed")

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from app.engine import (
-    ENGINE_VERSION, SimulationCancelled, SimulationDiverged, simulate,
+    ENGINE_VERSION,
+    SimulationCancelled,
+    SimulationDiverged,
+    simulate,
 )
 from app.engine.decimation import Decimator, antialias_taps
 from app.scenario import load_scenario

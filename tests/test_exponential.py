@@ -10,10 +10,9 @@ import pytest
 
 from app.engine.edges import NO_EDGE, edge_clearance, first_edge
 from app.engine.exponential import add_forcing, product, remainder
-from app.engine.layout import M_C1, M_E, M_E2, M_P2
 from app.engine.jit_cache import STAMP, discard_stale_kernels, sources_digest
-from app.engine.layout import AUX_CAGE
 from app.engine.kernel import ROTATION_LIMIT, ball_releases, cage_trig, derivatives, new_aux
+from app.engine.layout import AUX_CAGE, M_C1, M_E, M_E2, M_P2
 from app.engine.model import build_model
 from app.engine.splitting import blocks, exponential_operators, linear_part, phi_functions
 from app.scenario import load_scenario

@@ -5,6 +5,10 @@ import os
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.slow  # compiles every kernel into an empty cache (about a minute)
+
 
 def test_a_second_process_loads_the_kernels_instead_of_compiling_them(tmp_path):
     scenario = tmp_path / "bench.json"

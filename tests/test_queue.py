@@ -300,8 +300,8 @@ def test_jobs_added_together_reuse_stored_results_of_their_own_team_only(databas
                           engine_version=ENGINE_VERSION)
     other = load_scenario({"operation": {"mode": "prescribed"}, "simulation": {"duration": 0.01, "seed": 9}})
     monkeypatch.setattr(cache, "HASHES_PER_QUERY", 1)  # one scenario per query: the chunks are joined
-    jobs = [queue.new("simulation", SCENARIO, team="lab", report=False), queue.new("simulation", other, team="lab", report=False),
-            queue.new("simulation", SCENARIO, team="elsewhere", report=False), queue.new("simulation", SCENARIO, team="lab", report=False)]
+    jobs = [queue.new("simulation", scenario, team=team, report=False)
+            for scenario, team in ((SCENARIO, "lab"), (other, "lab"), (SCENARIO, "elsewhere"), (SCENARIO, "lab"))]
     with factory() as session, session.begin():
         queue.add_jobs(session, jobs)
     with factory() as session:

@@ -18,6 +18,8 @@ from app.store.models import Job, Result
 from tests.databases import private_postgres, throwaway_database
 from tests.service import free_port, spawn, start_server, stop_server
 
+pytestmark = pytest.mark.service
+
 SHORT = {"operation": {"mode": "prescribed"}, "defects": [{"location": "outer"}],
          "simulation": {"duration": 0.3, "sample_rate": 20000}, "outputs": ["acc_x", "acc_sensor"]}
 

@@ -43,10 +43,14 @@ def test_catalog_designation_fills_geometry_and_explicit_fields_win():
 @pytest.mark.parametrize(
     "data, location, reason",
     [
-        ({"bearing": {"shaft": {"mass": 0, "damping": 1, "stiffness": 1e6}}}, "bearing.shaft.mass", "greater than or equal to 0.05"),
-        ({"bearing": {"pedestal": {"mass": 1, "damping": 1, "stiffness": -5}}}, "bearing.pedestal.stiffness", "greater than or equal to 10000"),
-        ({"bearing": {"pedestal": {"mass": 1, "damping": 1e5, "stiffness": 1e6}}}, "bearing.pedestal.damping", "damping ratio 50 exceeds 1"),
-        ({"bearing": {"resonator": {"mass": 0.1, "damping": 100, "stiffness": 1e11}}}, "bearing.resonator.stiffness", "natural frequency 159 kHz"),
+        ({"bearing": {"shaft": {"mass": 0, "damping": 1, "stiffness": 1e6}}}, "bearing.shaft.mass",
+         "greater than or equal to 0.05"),
+        ({"bearing": {"pedestal": {"mass": 1, "damping": 1, "stiffness": -5}}}, "bearing.pedestal.stiffness",
+         "greater than or equal to 10000"),
+        ({"bearing": {"pedestal": {"mass": 1, "damping": 1e5, "stiffness": 1e6}}}, "bearing.pedestal.damping",
+         "damping ratio 50 exceeds 1"),
+        ({"bearing": {"resonator": {"mass": 0.1, "damping": 100, "stiffness": 1e11}}}, "bearing.resonator.stiffness",
+         "natural frequency 159 kHz"),
         ({"bearing": {"resonator": {"mass": 1, "damping": 0, "stiffness": 1}}}, "bearing.resonator.damping", "greater than 0"),
         ({"bearing": {"ball_stiffness": 0}}, "bearing.ball_stiffness", "greater than or equal to 1000000000"),
         ({"operation": {"speed_hz": 0}}, "operation.speed_hz", "greater than 0"),

@@ -13,6 +13,8 @@ import pytest
 
 from tests.service import create_key, start_server, stop_server, wait_for
 
+pytestmark = pytest.mark.service
+
 SHORT = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
          "simulation": {"duration": 0.3, "sample_rate": 20000}, "outputs": ["acc_sensor", "acc_x"]}
 

@@ -18,6 +18,8 @@ from app.engine import simulate
 from tests.databases import DATABASES, throwaway_database
 from tests.service import create_key, start_server, stop_server, wait_for
 
+pytestmark = pytest.mark.service
+
 CASE_A = {"name": "case A outer, short", "defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
           "simulation": {"duration": 1.0, "sample_rate": 20000}}
 

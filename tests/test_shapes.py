@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from app.engine.model import max_release_depth, race_defect_row, race_shape, R_DEPTH, R_PHI1, R_PHI2, R_SPAN
+from app.engine.model import R_DEPTH, R_PHI1, R_PHI2, R_SPAN, max_release_depth, race_defect_row, race_shape
 from app.engine.shapes import HR1, HR2, HR3, HR4, race_release
 from app.scenario import RaceDefect
 

@@ -123,6 +123,7 @@ def test_members_of_different_lengths_cannot_be_stacked(tmp_path):
     assert not (tmp_path / "d.h5").exists()
 
 
+@pytest.mark.slow  # about a minute: two worker processes compile and run nine members
 def test_bench_sweep_runs_locally_on_two_processes_into_a_labelled_dataset(tmp_path):
     out = tmp_path / "sweep.h5"
     done = subprocess.run([sys.executable, "-m", "app.cli", "sweep", str(EXAMPLES / "sweeps" / "outer_width_speed.json"),

@@ -15,6 +15,8 @@ from tests.databases import DATABASES, throwaway_database
 from tests.helpers import EXAMPLES
 from tests.service import start_server, stop_server, wait_for
 
+pytestmark = pytest.mark.service
+
 SWEEP = json.loads((EXAMPLES / "sweeps" / "outer_width_speed.json").read_text())
 
 

@@ -15,6 +15,8 @@ from app.store.models import Callback
 from app.webhooks.signing import new_secret, sign, verify
 from tests.service import free_port, start_server, stop_server, wait_for
 
+pytestmark = pytest.mark.service
+
 SECRET = new_secret()
 SHORT = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
          "simulation": {"duration": 0.2, "sample_rate": 20000}, "outputs": ["acc_x"]}

@@ -12,8 +12,7 @@ from app.core.lazy import export_lazily
 
 if TYPE_CHECKING:  # what the names are, for readers and type checkers
     from app.analysis.analyze import Analysis, AnalysisError, analyze, analyze_result
-    from app.analysis.envelope import (amplitude_spectrum, bandpass, prewhiten, squared_envelope,
-                                       squared_envelope_spectrum)
+    from app.analysis.envelope import amplitude_spectrum, bandpass, prewhiten, squared_envelope, squared_envelope_spectrum
     from app.analysis.faults import Diagnosis, FamilyResult, diagnose, evaluate_families, fault_families
     from app.analysis.kurtogram import Kurtogram, fast_kurtogram
     from app.analysis.metrics import SignalMetrics, signal_metrics

@@ -11,8 +11,16 @@ import numpy as np
 from app.analysis.constants import SIMULATED_SENSOR_NOISE
 from app.analysis.envelope import averaged_spectrum, bandpass, prewhiten, squared_envelope
 from app.analysis.faults import (
-    CALIBRATION, DEFECT_FAMILIES, DETECTION_SIGMA, Calibration, Diagnosis, FamilyResult, diagnose, evaluate_families,
-    fault_families, resolvable,
+    CALIBRATION,
+    DEFECT_FAMILIES,
+    DETECTION_SIGMA,
+    Calibration,
+    Diagnosis,
+    FamilyResult,
+    diagnose,
+    evaluate_families,
+    fault_families,
+    resolvable,
 )
 from app.analysis.kurtogram import Kurtogram, band_kurtosis, fast_kurtogram
 from app.analysis.metrics import SignalMetrics, signal_metrics
@@ -228,7 +236,8 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     check()
     chosen = view["band"]
     filtered = bandpass(signal, fs, chosen)
-    sk = kurtogram.max_kurtosis if view["band_source"] == "kurtogram" else band_kurtosis(signal, fs, chosen)
+    sk = kurtogram.max_kurtosis if kurtogram is not None and view["band_source"] == "kurtogram" else \
+        band_kurtosis(signal, fs, chosen)
     impulsiveness = kurtogram.max_kurtosis if kurtogram is not None else sk
     return Analysis(
         fs=fs, band=chosen, band_source=view["band_source"], band_kurtosis=sk, kurtogram=kurtogram,

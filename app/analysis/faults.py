@@ -344,7 +344,7 @@ def verdict(scores: dict[str, float], impulsiveness: float, calibration: Calibra
     weights = {DEFECT_FAMILIES.get(name, name): math.exp(value - top) for name, value in values.items()}
     total = sum(weights.values())
     probabilities = {label: w / total for label, w in weights.items()}
-    ranked = sorted(probabilities, key=probabilities.get, reverse=True)
+    ranked = sorted(probabilities, key=lambda label: probabilities[label], reverse=True)
     best = ranked[0]
     candidates = tuple(label for label in ranked if probabilities[label] >= CANDIDATE_PROBABILITY)
     if probabilities[best] < decision_probability:

@@ -14,6 +14,7 @@ import warnings
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -277,7 +278,7 @@ def _read_text(path: Path, bounded) -> dict[str, np.ndarray]:
     columns = len(_split(lines[1] if header and len(lines) > 1 else lines[0], separator))
     bounded(_count_lines(path) * max(columns, len(first)))
     # the header is skipped with every line before it (blank or comment lines count as lines)
-    options = {"delimiter": separator, "skip_header": meaningful[0] + 1 if header else 0, "dtype": float}
+    options: dict[str, Any] = {"delimiter": separator, "skip_header": meaningful[0] + 1 if header else 0, "dtype": float}
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a malformed line is an error, not a warning
         if decimal_comma:

@@ -2,8 +2,11 @@
 report and the JSON state it.  This module imports nothing, so that the CLI's parser and the
 API's parameters can list the choices without loading the analysis."""
 
-UNITS = ("g", "m/s^2", "mm/s", "V")
-DEFAULT_UNIT = "m/s^2"
+from typing import Literal, get_args
+
+Unit = Literal["g", "m/s^2", "mm/s", "V"]
+UNITS: tuple[str, ...] = get_args(Unit)
+DEFAULT_UNIT: Unit = "m/s^2"
 _SPELLINGS = {"g": "g", "m/s^2": "m/s^2", "m/s2": "m/s^2", "m/s²": "m/s^2", "mm/s": "mm/s", "v": "V"}
 
 

@@ -3,7 +3,6 @@ every error as the problem document it is, and the bearer key."""
 
 from __future__ import annotations
 
-
 from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
@@ -23,16 +22,17 @@ SWEEP = {"name": "outer-race spall width x shaft speed", "base": {**CASE_A, "nam
          "design": {"type": "factorial", "seed": 7}}
 
 
+# The documented bodies narrow the dict the route reads (and validates itself) to its model.
 class JobSubmission(JobRequest):
     """The body of ``POST /v1/jobs``: a scenario and how to run it."""
 
-    scenario: Scenario
+    scenario: Scenario  # type: ignore[assignment]
 
 
 class SweepSubmission(SweepRequest):
     """The body of ``POST /v1/sweeps``: a base scenario, the parameters to vary, a design."""
 
-    base: Scenario
+    base: Scenario  # type: ignore[assignment]
 
 
 PUBLIC = ("/healthz", "/v1/bearings", "/v1/bearings/{designation}")

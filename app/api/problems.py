@@ -13,8 +13,9 @@ from app.scenario.errors import error_location, field_path
 
 MEDIA_TYPE = "application/problem+json"
 TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
-          406: "Not acceptable", 409: "Conflict", 410: "Gone", 413: "Payload too large", 415: "Unsupported media type", 422: "Unprocessable content",
-          429: "Too many requests", 500: "Internal server error", 503: "Service unavailable"}
+          406: "Not acceptable", 409: "Conflict", 410: "Gone", 413: "Payload too large", 415: "Unsupported media type",
+          422: "Unprocessable content", 429: "Too many requests", 500: "Internal server error",
+          503: "Service unavailable"}
 
 
 class FieldError(BaseModel):
@@ -99,7 +100,7 @@ def install(app) -> None:
 
     @app.exception_handler(HTTPException)
     async def _http(request: Request, exc: HTTPException):
-        headers = exc.headers
+        headers = dict(exc.headers) if exc.headers else None
         if exc.status_code == 405:
             # Starlette names the methods of the first route on the path only; name them all.
             headers = {**(headers or {}), "Allow": ", ".join(_allowed_methods(app, request))}

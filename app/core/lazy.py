@@ -34,7 +34,8 @@ def export_lazily(package_name: str, sources: dict[str, tuple[str, ...]]) -> Non
                 value = getattr(value, name)
             super().__setattr__(name, value)
 
-    package.__all__ = sorted(lazy)
-    package.__getattr__ = __getattr__
-    package.__dir__ = __dir__
+    # A module's __getattr__ and __dir__ are its attributes (PEP 562), which mypy takes for methods.
+    setattr(package, "__all__", sorted(lazy))
+    setattr(package, "__getattr__", __getattr__)
+    setattr(package, "__dir__", __dir__)
     package.__class__ = LazyPackage

@@ -22,7 +22,8 @@ ROUNDING = np.finfo(float).eps
 ROUNDING_FLOOR = 1e-6  # m/s^2, 0.1 ug
 
 
-def differenced_coefficients(names: list[str], model: BearingModel):
+def differenced_coefficients(names: list[str], model: BearingModel
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A, B, C, d of :class:`DifferencedChannels` over DIFFERENCE_ROWS for the given channels:
     second derivatives of the displacements (eq. 1's accelerations), and the contact forces from
     the shaft's equation, f_x = -(m_s x_s'' + R_s x_s' + K_s x_s), f_y = F_y - m_s g - (...)."""

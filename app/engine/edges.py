@@ -1,12 +1,12 @@
 """Where a step crosses a defect's edge, so that the integrator can stop there (numba, inline).
 
 A race defect of shape Hr1 and every ball spall release their depth at once, and a slipping ball's
-angle jumps where it enters or leaves the load zone: the right-hand side jumps there, and a step across the jump is only first-order accurate (a
-ball spall at 20 us steps: 7 % RMS error, against 0.2 % without defects).  Every edge is a known
-angle: a ball is ``phi`` past a race defect's leading edge (edges at phi = 0 and span), a spall's
-spin angle is ``spin`` (edges at 0, span_outer, pi and pi + span_inner).  Both move linearly with
-the shaft angle, so the fraction of a step at which the first edge is crossed follows from the
-shaft's advance over the step.
+angle jumps where it enters or leaves the load zone: the right-hand side jumps there, and a step
+across the jump is only first-order accurate (a ball spall at 20 us steps: 7 % RMS error, against
+0.2 % without defects).  Every edge is a known angle: a ball is ``phi`` past a race defect's
+leading edge (edges at phi = 0 and span), a spall's spin angle is ``spin`` (edges at 0,
+span_outer, pi and pi + span_inner).  Both move linearly with the shaft angle, so the fraction of
+a step at which the first edge is crossed follows from the shaft's advance over the step.
 """
 
 import math
@@ -15,7 +15,15 @@ from numba import njit
 
 from app.engine.kernel import TWO_PI, wrap
 from app.engine.model import (
-    B_PHASE, B_SPAN_INNER, B_SPAN_OUTER, P_CAGE_RATIO, P_SLIP_MODE, P_SPIN_RATIO, R_INNER, R_SPAN, R_START,
+    B_PHASE,
+    B_SPAN_INNER,
+    B_SPAN_OUTER,
+    P_CAGE_RATIO,
+    P_SLIP_MODE,
+    P_SPIN_RATIO,
+    R_INNER,
+    R_SPAN,
+    R_START,
     SLIP_OFF,
 )
 

@@ -32,17 +32,68 @@ import numpy as np
 from numba import njit
 
 from app.engine.edges import edge_clearance, first_edge
-from app.engine.layout import (
-    BALL_FORCE, BALL_RELEASE, HORIZONTAL, HORIZONTAL_AT, M_B1, M_B2, M_B4, M_C1, M_E, M_E2, M_P2, REST_AT, TORSION,
-    TORSION_AT, VERTICAL, VERTICAL_AT, JUMP_AFTER, JUMP_BEFORE, JUMP_CARRIED, N_BEARING, N_DISPLACEMENTS, N_STATE, N_STATE_BENCH,
-    S_THETA, S_VXP, S_VXS, S_VYB, S_VYP, S_VYS, S_XP, S_XS, S_YP, S_YS, WORK_F, WORK_FULL_DECAY, WORK_HALF_DECAY,
-    WORK_K2, WORK_K3, WORK_K4, WORK_N1, WORK_N2, WORK_N3, WORK_N4, WORK_SPAN_K1, WORK_SPAN_STAGE, WORK_STAGE_A,
-)
 from app.engine.kernel import (
-    STATUS_OK, derivatives, derivatives_inline, forces_and_rig, load_spring_force,
-    profile_value, record_sample, rk4_stages, state_status, update_slip,
+    STATUS_OK,
+    derivatives,
+    derivatives_inline,
+    forces_and_rig,
+    load_spring_force,
+    profile_value,
+    record_sample,
+    rk4_stages,
+    state_status,
+    update_slip,
+)
+from app.engine.layout import (
+    BALL_FORCE,
+    BALL_RELEASE,
+    HORIZONTAL,
+    HORIZONTAL_AT,
+    JUMP_AFTER,
+    JUMP_BEFORE,
+    JUMP_CARRIED,
+    M_B1,
+    M_B2,
+    M_B4,
+    M_C1,
+    M_E,
+    M_E2,
+    M_P2,
+    N_BEARING,
+    N_DISPLACEMENTS,
+    N_STATE,
+    N_STATE_BENCH,
+    REST_AT,
+    S_THETA,
+    S_VXP,
+    S_VXS,
+    S_VYB,
+    S_VYP,
+    S_VYS,
+    S_XP,
+    S_XS,
+    S_YP,
+    S_YS,
+    TORSION,
+    TORSION_AT,
+    VERTICAL,
+    VERTICAL_AT,
+    WORK_F,
+    WORK_FULL_DECAY,
+    WORK_HALF_DECAY,
+    WORK_K2,
+    WORK_K3,
+    WORK_K4,
+    WORK_N1,
+    WORK_N2,
+    WORK_N3,
+    WORK_N4,
+    WORK_SPAN_K1,
+    WORK_SPAN_STAGE,
+    WORK_STAGE_A,
 )
 from app.engine.model import P_BENCH, P_G, P_MAX_DISPLACEMENT, P_SLIP_MODE, SLIP_OFF
+
 FIRST_FORCED = N_DISPLACEMENTS  # N is zero in the displacement rows
 EDGE_GAP = 1e-6  # of h: how far before and after its edge a piece ends and the next begins
 ZERO = np.zeros(N_STATE_BENCH)  # the base of a product (add_block)

@@ -10,11 +10,26 @@ from numba import njit
 
 from app.engine.edges import first_edge
 from app.engine.exponential import edge_step
-from app.engine.layout import (
-    BALL_FORCE, BALL_RELEASE, JUMP_CARRIED, S_THETA, WORK_F, WORK_K2, WORK_K3, WORK_K4, WORK_STAGE,
-)
 from app.engine.kernel import (
-    STATUS_OK, derivatives, load_spring_force, profile_value, record_sample, rk4_stages, state_status, update_slip,
+    STATUS_OK,
+    derivatives,
+    load_spring_force,
+    profile_value,
+    record_sample,
+    rk4_stages,
+    state_status,
+    update_slip,
+)
+from app.engine.layout import (
+    BALL_FORCE,
+    BALL_RELEASE,
+    JUMP_CARRIED,
+    S_THETA,
+    WORK_F,
+    WORK_K2,
+    WORK_K3,
+    WORK_K4,
+    WORK_STAGE,
 )
 from app.engine.model import P_BENCH, P_MAX_DISPLACEMENT
 

@@ -12,26 +12,49 @@ import numpy as np
 
 from app.engine.decimation import Decimator, DifferencedChannels, antialias_taps
 from app.engine.differenced import (
-    DIFFERENCE_ROWS, DIFFERENCED, ROUNDING, ROUNDING_FLOOR, differenced_coefficients,
+    DIFFERENCE_ROWS,
+    DIFFERENCED,
+    ROUNDING,
+    ROUNDING_FLOOR,
+    differenced_coefficients,
 )
 from app.engine.equilibrium import rig_steady_state, static_equilibrium, steady_load
 from app.engine.errors import SimulationCancelled, SimulationDiverged, UnsupportedScenario
 from app.engine.exponential import integrate_chunk_exponential
 from app.engine.kernel import STATUS_NOT_FINITE, STATUS_OK, contact_forces, new_aux, profile_value, update_slip
 from app.engine.layout import (
-    N_BALL_WORK, N_DISPLACEMENTS, N_JUMPS, N_RECORD_BENCH, N_STATE, N_STATE_BENCH, N_WORK, RECORD_ROWS, S_THETA,
-    S_XP, S_XS, S_YP, S_YS, ball_rows,
+    N_BALL_WORK,
+    N_DISPLACEMENTS,
+    N_JUMPS,
+    N_RECORD_BENCH,
+    N_STATE,
+    N_STATE_BENCH,
+    N_WORK,
+    RECORD_ROWS,
+    S_THETA,
+    S_XP,
+    S_XS,
+    S_YP,
+    S_YS,
+    ball_rows,
 )
 from app.engine.measurement import add_noise
 from app.engine.model import (
-    MAX_DISPLACEMENT, P_BENCH, P_CAGE_RATIO, BearingModel, build_model, defect_summary, lead_in_time, rig_rates,
+    MAX_DISPLACEMENT,
+    P_BENCH,
+    P_CAGE_RATIO,
+    BearingModel,
+    build_model,
+    defect_summary,
+    lead_in_time,
+    rig_rates,
 )
 from app.engine.rk4 import integrate_chunk
 from app.engine.splitting import exponential_operators, linear_part
 from app.engine.stepping import BearingModes, StepPlan, plan_steps, rk4_stable_step
+from app.engine.version import ENGINE_VERSION  # bumped whenever a change alters simulated numbers
 from app.scenario.channels import BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import Scenario, load_scenario
-from app.engine.version import ENGINE_VERSION  # bumped whenever a change alters simulated numbers
 from app.signals import write_npz
 
 CHUNK_STEPS = 16384
@@ -338,7 +361,7 @@ def _channels(plan: _Plan, record: _Record, noise_rng: np.random.Generator) -> d
     """The output channels by name, ``time`` first, with the scenario's measurement noise."""
     steps = plan.steps
     channels = {"time": (steps.first + steps.factor * np.arange(steps.n_out)) * steps.h}
-    outputs = [None] * len(record.names)
+    outputs: list[np.ndarray] = [np.empty(0)] * len(record.names)
     for i, k in enumerate(record.plain):
         outputs[k] = record.decimator.out[i]
     if record.differenced is not None:

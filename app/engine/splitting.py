@@ -33,8 +33,25 @@ from scipy.linalg import expm
 
 from app.engine.kernel import derivatives, new_aux
 from app.engine.layout import (
-    HORIZONTAL, HORIZONTAL_AT, N_BEARING, N_STATE, PACKED, REST_AT, S_THETA, S_VXP, S_VXS, S_VYP, S_VYS, S_XP, S_XS, S_YP,
-    S_YS, TORSION, TORSION_AT, VERTICAL, VERTICAL_AT,
+    HORIZONTAL,
+    HORIZONTAL_AT,
+    N_BEARING,
+    N_STATE,
+    PACKED,
+    REST_AT,
+    S_THETA,
+    S_VXP,
+    S_VXS,
+    S_VYP,
+    S_VYS,
+    S_XP,
+    S_XS,
+    S_YP,
+    S_YS,
+    TORSION,
+    TORSION_AT,
+    VERTICAL,
+    VERTICAL_AT,
 )
 from app.engine.model import P_CAGE_RATIO, P_KB, P_MP, P_MS, BearingModel
 

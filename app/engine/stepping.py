@@ -12,7 +12,8 @@ under one budget for every mode of the scenario's own L, taken at its largest lo
 (:func:`modal_step`): with the paper's bodies the resonator mode (16 kHz, p = 0.15) allows the
 20 us cap; a 0.3 kg shaft on a 0.5 kg pedestal puts a mode at 26 kHz with p = 1 and gets 4 us.
 The budget is calibrated by the fidelity campaign (benchmarks/fidelity_campaign.py,
-docs/validation.md).  The other limits: ten steps for a ball to cross the narrowest defect; the rig's states that are not in L (RK4 inside ETDRK4) are stepped within
+docs/validation.md).  The other limits: ten steps for a ball to cross the narrowest defect; the
+rig's states that are not in L (RK4 inside ETDRK4) are stepped within
 |lambda| h <= 0.5; a right-hand side that jumps (a ball spall, an Hr1 defect, slip) takes at most
 10 us and two steps per output sample, and so does a scenario with a mode above the
 anti-aliasing filter's passband, so that the filter has something to remove (at one step per
@@ -28,7 +29,7 @@ import numpy as np
 
 from app.engine.decimation import PASSBAND_EDGE
 from app.engine.errors import UnsupportedScenario
-from app.engine.layout import N_DISPLACEMENTS, N_BEARING, S_XP, S_XS, S_YP, S_YS
+from app.engine.layout import N_BEARING, N_DISPLACEMENTS, S_XP, S_XS, S_YP, S_YS
 from app.engine.model import BearingModel, fastest_decay, has_jumps, highest_mode, narrowest_crossing
 from app.scenario.models import MAX_STEPS_PER_SAMPLE, Scenario, record_window
 
@@ -121,6 +122,7 @@ def largest_step(scenario: Scenario, model: BearingModel, modes: BearingModes | 
     if sim.integrator == "rk4":
         limits.append((rk4_stable_step(model), "RK4 on the stiffest mode"))
         return min(limits)
+    assert modes is not None, "the exponential integrator steps by the modes of its L"
     jumps = has_jumps(model)
     limits.append((EXPONENTIAL_JUMP_STEP, "a jump (ball spall, Hr1 defect or slip)") if jumps else
                   (EXPONENTIAL_MAX_STEP, "the exponential integrator's cap"))

@@ -18,7 +18,6 @@ from sqlalchemy.orm import Session
 from app.store.models import Artefact, Job, Result
 from app.store.status import JobStatus
 
-
 HASHES_PER_QUERY = 500  # scenario hashes in one IN (...) of :func:`candidates`
 
 
@@ -33,12 +32,12 @@ def candidates(session: Session, jobs: list[Job], engine_version: str) -> list[J
     """The jobs among ``jobs`` (added) whose scenario has a stored result in their team: the
     ones :func:`reuse` may answer, found with one query per team and 500 scenarios instead of
     one per job (a sweep of 9000 members)."""
-    by_team = defaultdict(set)
+    by_team: defaultdict[str | None, set[str]] = defaultdict(set)
     for job in jobs:
         by_team[job.team].add(job.input_hash)
-    found = set()
-    for team, hashes in by_team.items():
-        hashes = sorted(hashes)
+    found: set[tuple[str | None, str]] = set()
+    for team, team_hashes in by_team.items():
+        hashes = sorted(team_hashes)
         for start in range(0, len(hashes), HASHES_PER_QUERY):
             query = (select(Job.input_hash).join(Result, Result.job_id == Job.id)
                      .where(Job.input_hash.in_(hashes[start:start + HASHES_PER_QUERY]), *_stored(team, engine_version))

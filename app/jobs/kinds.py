@@ -16,6 +16,7 @@ import hashlib
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from pydantic import BaseModel
 
@@ -64,7 +65,7 @@ class JobKind:
     name: str
     args: type[BaseModel]
     handler: str
-    serialize: Callable[[BaseModel], str]
+    serialize: Callable[[Any], str]
     cacheable: bool = False
     retry: RetryPolicy = field(default_factory=RetryPolicy)
 

@@ -7,12 +7,14 @@ from __future__ import annotations
 import json
 import tempfile
 from pathlib import Path
-
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from app.analysis.units import DEFAULT_UNIT, normalise_unit
+from app.analysis.units import DEFAULT_UNIT, Unit, normalise_unit
+
+if TYPE_CHECKING:
+    import numpy as np
 
 FORMATS = ("csv", "tsv", "txt", "dat", "npz", "wav", "mat")
 GEOMETRY = ("n_balls", "ball_diameter", "pitch_diameter", "contact_angle_deg")
@@ -45,7 +47,7 @@ class AnalysisRequest(BaseModel):
     full_band: bool = False
     prewhiten: bool | Literal["auto"] = Field("auto", description="cepstral pre-whitening: true, false, or auto "
                                               "(the same as true)")
-    unit: Literal["g", "m/s^2", "mm/s", "V"] = Field(DEFAULT_UNIT, description="the signal's unit, stated in the "
+    unit: Unit = Field(DEFAULT_UNIT, description="the signal's unit, stated in the "
                                                      "result and the report (m/s2 is taken as m/s^2)")
     name: str = Field("", max_length=200)
     report: bool = True
@@ -80,7 +82,8 @@ class AnalysisRequest(BaseModel):
             raise invalid("AnalysisRequest", [((name,), None, f"needed for a bearing by its geometry (with "
                                                f"{', '.join(given)})") for name in missing])
         try:
-            custom_bearing(self.n_balls, self.ball_diameter, self.pitch_diameter, self.contact_angle_deg or 0.0)
+            custom_bearing(self.n_balls, self.ball_diameter, self.pitch_diameter,  # type: ignore[arg-type]
+                           self.contact_angle_deg or 0.0)  # (checked for None just above)
         except GeometryError as exc:
             raise invalid("AnalysisRequest", [((exc.field,), getattr(self, exc.field), str(exc))]) from None
         return self
@@ -123,7 +126,7 @@ def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | N
     return signal, analysis, entry, source
 
 
-def speed_of(request: AnalysisRequest, signal) -> tuple[float | None, object, str | None]:
+def speed_of(request: AnalysisRequest, signal) -> tuple[float | None, np.ndarray | None, str | None]:
     """(speed_hz, omega, source): the request's speed, else the file's omega column, else the speed
     the file stores (CWRU's X<nnn>RPM, a struct's rate); all None where there is none."""
     if request.speed_hz is not None:

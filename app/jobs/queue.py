@@ -3,7 +3,8 @@
 A job moves as ``app.store.status.TRANSITIONS`` allows, and only through :func:`transition`, one
 conditional UPDATE.  Nothing here is specific to a kind of job: :mod:`app.jobs.kinds` says how a
 kind's arguments are stored and hashed, whether its results are reused and how it is retried.
-A worker claims the best claimable job (highest priority, then the lowest fair rank: the owner with the shortest backlog, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
+A worker claims the best claimable job (highest priority, then the lowest fair rank: the owner
+with the shortest backlog, then oldest) with a single ``UPDATE ... RETURNING`` whose subquery takes
 ``FOR UPDATE SKIP LOCKED`` on PostgreSQL (SQLite serialises writers anyway, and ignores it).  The
 claim carries a lease that heartbeats renew; the rescuer re-queues jobs whose lease expired (a
 worker killed, a machine lost) until ``max_attempts``, then fails them with the reason.  Every
@@ -16,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import uuid
+from collections.abc import Sequence
 from datetime import datetime, timedelta
 
 from sqlalchemy import func, select, text, update
@@ -71,7 +73,7 @@ def request_hash(document: str, priority: int, tags: list[str], report: bool = T
     return hashlib.sha256(json.dumps(body).encode()).hexdigest()
 
 
-def new(kind: str, args, *, content: bytes | None = None, priority: int = 0, tags: list[str] = (),
+def new(kind: str, args, *, content: bytes | None = None, priority: int = 0, tags: Sequence[str] = (),
         owner_id: str | None = None, team: str | None = None, fair_rank: int = 0,
         max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True, analysis: bool = True,
         idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
@@ -93,9 +95,9 @@ def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) ->
     query = select(func.count()).select_from(Job).where(
         Job.owner_id.is_(None) if owner_id is None else Job.owner_id == owner_id, Job.status.in_(UNFINISHED))
     if isinstance(source, Session):
-        return source.scalar(query)
+        return source.scalar(query) or 0
     with source() as session:
-        return session.scalar(query)
+        return session.scalar(query) or 0
 
 
 def add_jobs(session: Session, jobs: list[Job], reuse: bool = True) -> None:
@@ -124,7 +126,7 @@ def add_callback(session: Session, kind: str, subject_id: str, url: str | None) 
 
 
 def insert(factory: sessionmaker[Session], kind: str, args, *, content: bytes | None = None, priority: int = 0,
-           tags: list[str] = (), owner_id: str | None = None, team: str | None = None,
+           tags: Sequence[str] = (), owner_id: str | None = None, team: str | None = None,
            idempotency_key: str | None = None, max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True,
            reuse: bool = True, callback_url: str | None = None) -> tuple[Job, bool]:
     """Queue a job of ``kind``; returns (job, created).  A repeated ``idempotency_key`` of the
@@ -247,7 +249,7 @@ def _finish(session: Session, job_id: str, worker_id: str, target: JobStatus, er
 
 
 def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, summary: dict, signals: bytes,
-             sample_rate: float, engine_version: str, artefacts: list[ArtefactData] = ()) -> bool:
+             sample_rate: float, engine_version: str, artefacts: Sequence[ArtefactData] = ()) -> bool:
     """Store the result and artefacts and mark the job succeeded, all in one transaction.
 
     False (and nothing stored) if the worker no longer holds the job.

@@ -12,8 +12,8 @@ from datetime import datetime, timedelta
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.store.db import transaction, utcnow
 from app.store import blobs
+from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Blob, Job, Result
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
+from typing import Any
 
 from sqlalchemy.engine import make_url
 
@@ -26,8 +27,8 @@ class Wakeup:
     """``wait(stopping)`` returns when a job may be claimable (or it is time to look again)."""
 
     def __init__(self, database_url: str):
-        self._conninfo = None
-        self._connection = None
+        self._conninfo: str | None = None
+        self._connection: Any = None  # a psycopg.Connection, imported only on PostgreSQL
         url = make_url(database_url)
         if url.get_backend_name() == "postgresql":
             self._conninfo = url.set(drivername="postgresql").render_as_string(hide_password=False)

@@ -222,7 +222,7 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
                          args=(database_url, settings.webhook_secret, settings.webhook_retry_seconds,
                                lambda: stopping["flag"]),
                          kwargs={"allow_private": settings.webhook_allow_private}).start()
-    procs: list[multiprocessing.Process] = []
+    procs: list[multiprocessing.process.BaseProcess] = []
     next_housekeeping = next_rescue = 0.0
     while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too
         procs = [p for p in procs if p.is_alive()]
@@ -244,11 +244,11 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
                 log.warning("housekeeping postponed: %s", str(exc).splitlines()[0][:200])
                 next_housekeeping = time.monotonic() + 30
         time.sleep(0.2)
-    for p in procs:
-        if p.is_alive():
-            p.terminate()  # SIGTERM: the worker hands its job back
+    for process in procs:
+        if process.is_alive():
+            process.terminate()  # SIGTERM: the worker hands its job back
     deadline = time.monotonic() + 60
-    for p in procs:
-        p.join(timeout=max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
-            p.kill()
+    for process in procs:
+        process.join(timeout=max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()

@@ -14,8 +14,15 @@ from app.analysis.analyze import Analysis
 from app.analysis.envelope import amplitude_spectrum
 from app.analysis.faults import DEFECT_FAMILIES
 from app.reports.figures import (
-    SIZE, kurtogram_figure, math_text, operating_figure, ses_comparison_figure, ses_figure,
-    spectrum_figure, tex_unit, time_trace_figure,
+    SIZE,
+    kurtogram_figure,
+    math_text,
+    operating_figure,
+    ses_comparison_figure,
+    ses_figure,
+    spectrum_figure,
+    tex_unit,
+    time_trace_figure,
 )
 
 # Fixed metadata: the same input gives the same bytes.

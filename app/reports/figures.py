@@ -107,6 +107,7 @@ def spectrum_figure(freqs: np.ndarray, amplitude: np.ndarray, band: tuple[float,
 def kurtogram_figure(analysis: Analysis) -> Figure:
     """Spectral kurtosis of every band of every level, the chosen band outlined."""
     k = analysis.kurtogram
+    assert k is not None, "drawn only for an analysis that ran the kurtogram"
     fig, ax = _new()
     n_max = max(row.size for row in k.kurtosis)
     image = np.vstack([np.repeat(row, n_max // row.size) if n_max % row.size == 0
@@ -132,8 +133,8 @@ def kurtogram_figure(analysis: Analysis) -> Figure:
                            label="not a candidate: reaches into the anti-aliasing transition band"))
     ax.legend(loc="lower left", fontsize=8)
     low, high = k.band
-    row = k.levels.index(k.level)
-    ax.add_patch(Rectangle((low / 1e3, row - 0.5), (high - low) / 1e3, 1.0, fill=False, edgecolor="red", lw=2))
+    chosen_row = list(k.levels).index(k.level)
+    ax.add_patch(Rectangle((low / 1e3, chosen_row - 0.5), (high - low) / 1e3, 1.0, fill=False, edgecolor="red", lw=2))
     ax.set(title=f"fast kurtogram: the chosen band has the largest spectral kurtosis among the candidates, "
                  f"{k.max_kurtosis:.2f}\nlevel {k.level:g}, centre {(low + high) / 2e3:.3f} kHz, width "
                  f"{(high - low) / 1e3:.3f} kHz ({low / 1e3:.2f}-{high / 1e3:.2f} kHz)",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from collections.abc import Set
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,7 +103,7 @@ def parameter_figure(members: list[MemberOutcome], paths: list[str], log_paths: 
                 ax.set_xlabel(axis_label(path))
             if j == 0:
                 ax.set_ylabel(label, fontsize=8)
-            if c is not None and i == 0 and right.any():
+            if c is not None and colour_by is not None and i == 0 and right.any():
                 fig.colorbar(points, ax=ax, label=axis_label(colour_by), shrink=0.8)
     fig.suptitle("Swept parameters against the diagnostic figures (o: diagnosis right, x: wrong; members not "
                  "analysed are left out)", fontsize=11)
@@ -150,7 +151,7 @@ def member_pages(title: str, details: list[tuple[str, str]], members: list[Membe
 
 
 def write_sweep_pdf(path: str | Path, title: str, details: list[tuple[str, str]], members: list[MemberOutcome],
-                    log_paths: set[str] = frozenset()) -> int:
+                    log_paths: Set[str] = frozenset()) -> int:
     """Write the sweep report; returns the number of pages."""
     pages = member_pages(title, details, members)
     pages.insert(1, parameter_figure(members, list(members[0].values) if members else [], set(log_paths)))

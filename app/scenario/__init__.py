@@ -12,8 +12,18 @@ from app.core.lazy import export_lazily
 
 if TYPE_CHECKING:  # what the names are, for readers and type checkers
     from app.scenario.catalog import BEARING_CATALOG, CatalogBearing, lookup_bearing
-    from app.scenario.models import (BallDefect, Bearing, Body, Noise, Operation, RaceDefect, Scenario,
-                                     SimulationSettings, Slip, load_scenario)
+    from app.scenario.models import (
+        BallDefect,
+        Bearing,
+        Body,
+        Noise,
+        Operation,
+        RaceDefect,
+        Scenario,
+        SimulationSettings,
+        Slip,
+        load_scenario,
+    )
     from app.scenario.rig import Controller, Drive, Loading
 
 _SOURCES = {

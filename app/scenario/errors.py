@@ -1,6 +1,8 @@
 """Validation errors in the words a user reads: which field (as ``defects[0].width``) and why."""
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -27,7 +29,7 @@ def field_path(loc: tuple) -> str:
     return "".join(parts) or "scenario"
 
 
-def error_location(error: dict) -> tuple:
+def error_location(error: Mapping[str, Any]) -> tuple:
     """Where a pydantic error is, as deep as it goes: a discriminated union's bad or missing tag
     is the tag field itself (defects[0].location), not the whole entry."""
     loc = tuple(error["loc"])

@@ -9,6 +9,7 @@ it accepts (``BENCH_MAX_SAMPLES_PER_CHANNEL``, ``BENCH_MAX_SIMULATED_SECONDS``,
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from app.scenario.models import Scenario, invalid
 
@@ -30,7 +31,7 @@ class ScenarioLimits:
 def check_limits(scenario: Scenario, limits: ScenarioLimits) -> Scenario:
     """``scenario`` if within ``limits``; else a pydantic ValidationError naming each field."""
     sim = scenario.simulation
-    errors = []
+    errors: list[tuple[tuple, Any, str]] = []
     samples = (sim.duration - sim.record_from) * sim.sample_rate
     if samples > limits.max_samples_per_channel:
         errors.append((("simulation", "duration"), sim.duration,

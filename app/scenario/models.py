@@ -19,7 +19,11 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.scenario.catalog import lookup_bearing
 from app.scenario.channels import (
-    BENCH_CHANNELS, DEFAULT_BENCH_OUTPUTS, DEFAULT_OUTPUTS, describe_channel, per_ball_channel,
+    BENCH_CHANNELS,
+    DEFAULT_BENCH_OUTPUTS,
+    DEFAULT_OUTPUTS,
+    describe_channel,
+    per_ball_channel,
 )
 from app.scenario.rig import Drive, Loading
 
@@ -363,8 +367,10 @@ class Scenario(_Model):
     bearing: Bearing = Field(default_factory=Bearing)
     defects: list[Defect] = Field(default_factory=list, description="defects, summed per ball")
     operation: Operation = Field(default_factory=Operation)
-    drive: Drive = Field(default_factory=Drive, description="DC motor drive (bench mode)")
-    loading: Loading = Field(default_factory=Loading, description="electro-hydraulic loading (bench mode)")
+    # (The presets' before-validators take the raw input, which mypy reads as a required argument.)
+    drive: Drive = Field(default_factory=Drive, description="DC motor drive (bench mode)")  # type: ignore[arg-type]
+    loading: Loading = Field(default_factory=Loading,  # type: ignore[arg-type]
+                             description="electro-hydraulic loading (bench mode)")
     simulation: SimulationSettings = Field(default_factory=SimulationSettings)
     outputs: list[str] = Field(
         default_factory=lambda: list(DEFAULT_OUTPUTS),

@@ -16,8 +16,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
-from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import InterfaceError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 log = logging.getLogger("bench.store")
@@ -39,7 +39,7 @@ def make_engine(url: str) -> Engine:
         # failure invalidates every older connection of the pool at once.
         return create_engine(url, **POOL)
     in_memory = not parsed.database or parsed.database == ":memory:"
-    if not in_memory:
+    if parsed.database and not in_memory:
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
     engine = create_engine(url, connect_args={"timeout": BUSY_TIMEOUT_MS / 1000, "isolation_level": None},
                            **({} if in_memory else POOL))

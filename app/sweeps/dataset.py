@@ -80,7 +80,8 @@ def write_dataset(path: str | Path, fmt: str, rows: Iterable[tuple[dict, dict[st
     # HDF5 rows go straight into the file; NPZ rows into .npy files of a scratch folder first.
     scratch_folder = tempfile.TemporaryDirectory(prefix=".dataset-", dir=path.parent) if fmt == "npz" else nullcontext()
     with scratch_folder as scratch:
-        store = _H5Rows(path, channels, n_members) if fmt == "h5" else _NpyRows(Path(scratch), channels, n_members)
+        store: _H5Rows | _NpyRows = (_H5Rows(path, channels, n_members) if fmt == "h5" or scratch is None
+                                     else _NpyRows(Path(scratch), channels, n_members))
         written = 0
         try:
             for i, (row, data) in enumerate(rows):
@@ -104,7 +105,7 @@ def write_dataset(path: str | Path, fmt: str, rows: Iterable[tuple[dict, dict[st
         except BaseException:
             store.abort()
             raise
-        if fmt == "npz":
+        if isinstance(store, _NpyRows):
             store.zip_to(path)
     return written
 
@@ -142,7 +143,8 @@ class _NpyRows:
     """One disk-backed .npy per channel (memory-mapped), zipped into the NPZ at the end."""
 
     def __init__(self, scratch: Path, channels: list[str], n: int):
-        self.scratch, self.channels, self.n, self.maps = scratch, channels, n, {}
+        self.scratch, self.channels, self.n = scratch, channels, n
+        self.maps: dict[str, np.memmap] = {}
         self.extras: dict[str, np.ndarray] = {}
 
     def add(self, i: int, data: dict) -> None:

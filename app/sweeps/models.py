@@ -51,6 +51,19 @@ class Parameter(_Model):
             raise ValueError("give either values or range")
         return self
 
+    def axis(self) -> Range:
+        """The range of a parameter given by one (validated: present whenever values is not)."""
+        assert self.range is not None
+        return self.range
+
+    def factorial_points(self) -> int:
+        """How many values the parameter takes in a factorial design (validated: a range has num)."""
+        if self.values is not None:
+            return len(self.values)
+        num = self.axis().num
+        assert num is not None
+        return num
+
 
 class Design(_Model):
     type: Literal["factorial", "latin_hypercube", "random"] = "factorial"
@@ -64,6 +77,11 @@ class Design(_Model):
         if self.type == "factorial" and self.samples is not None:
             raise ValueError("a factorial design takes every combination: samples does not apply")
         return self
+
+    def sample_count(self) -> int:
+        """Members of a latin_hypercube or random design (validated: given for those)."""
+        assert self.samples is not None
+        return self.samples
 
 
 class SweepRequest(_Model):
@@ -113,8 +131,8 @@ class SweepInvalid(ValueError):
 def design_size(request: SweepRequest) -> int:
     """Points of the design (before repetitions), from the axes' lengths: nothing is expanded."""
     if request.design.type != "factorial":
-        return request.design.samples
-    return math.prod(len(p.values) if p.values is not None else p.range.num for p in request.parameters)
+        return request.design.sample_count()
+    return math.prod(p.factorial_points() for p in request.parameters)
 
 
 def check_size(request: SweepRequest, max_members: int) -> int:
@@ -137,18 +155,21 @@ def design_values(request: SweepRequest) -> list[dict]:
             if p.values is not None:
                 axes.append(list(p.values))
             else:
-                points = design.factorial_points(p.range.start, p.range.stop, p.range.num, p.range.scale == "log")
+                r = p.axis()
+                points = design.factorial_points(r.start, r.stop, p.factorial_points(), r.scale == "log")
                 axes.append([float(v) for v in points])
         return [dict(zip([p.path for p in params], combo)) for combo in itertools.product(*axes)]
-    u = design.unit_design(request.design.type, len(params), request.design.samples, request.design.seed)
-    members = [{} for _ in range(request.design.samples)]
+    samples = request.design.sample_count()
+    u = design.unit_design(request.design.type, len(params), samples, request.design.seed)
+    members: list[dict] = [{} for _ in range(samples)]
     for j, p in enumerate(params):
         if p.values is not None:
             # Stratum k of n picks entry floor(u * len(values)): each entry equally often (within one).
             picks = np.minimum((u[:, j] * len(p.values)).astype(int), len(p.values) - 1)
             column = [p.values[k] for k in picks]
         else:
-            column = [float(v) for v in design.from_unit(u[:, j], p.range.start, p.range.stop, p.range.scale == "log")]
+            r = p.axis()
+            column = [float(v) for v in design.from_unit(u[:, j], r.start, r.stop, r.scale == "log")]
         for member, value in zip(members, column):
             member[p.path] = value
     return members

@@ -8,7 +8,6 @@ import uuid
 from dataclasses import dataclass
 
 import numpy as np
-
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -125,7 +124,7 @@ def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]
         if p.values is not None:
             rows.append((p.path, ", ".join(str(v) for v in p.values)))
         else:
-            r = p.range
+            r = p.axis()
             rows.append((p.path, f"{r.start:g} to {r.stop:g}" + (f", {r.num} points" if r.num else "")
                                  + (" (log)" if r.scale == "log" else "")))
     sim = base.simulation

@@ -36,7 +36,7 @@ def address_refusal(ip: str) -> str | None:
 def resolve(host: str, port: int) -> list[str]:
     """Every address ``host`` resolves to (a numeric host, in any form inet_aton takes, to itself)."""
     infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
-    return list(dict.fromkeys(info[4][0] for info in infos))
+    return list(dict.fromkeys(str(info[4][0]) for info in infos))
 
 
 def url_refusal(url: str, allow_private: bool = False) -> str | None:

@@ -98,7 +98,7 @@ def deliver(factory: sessionmaker[Session], callback: Callback, secret: str, ret
         error = f"{exc.__class__.__name__}: {exc}"[:500]
     attempts = callback.attempts + 1
     finished = utcnow()
-    values = {"attempts": attempts, "lease_until": None, "last_error": error}
+    values: dict[str, object] = {"attempts": attempts, "lease_until": None, "last_error": error}
     if error is None:
         values["delivered_at"] = finished
     elif attempts >= MAX_ATTEMPTS:

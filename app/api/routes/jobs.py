@@ -11,12 +11,19 @@ from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import select
 
+from app import signals
 from app.api.deps import (
-    Caller, Factory, JobFilter, admit, check_callback, get_caller, get_factory, read_json_body,
+    Caller,
+    Factory,
+    JobFilter,
+    admit,
+    check_callback,
+    get_caller,
+    get_factory,
+    read_json_body,
 )
 from app.api.problems import Problem, checked, documented, validated
 from app.api.schemas import DeliveryView, JobPage, JobRequest, JobView
-from app import signals
 from app.core.config import get_settings
 from app.jobs import queue
 from app.scenario.limits import ScenarioLimits, check_limits
@@ -122,7 +129,9 @@ def _result(factory: Factory, job_id: str, caller: Caller) -> Result:
     if job.status != JobStatus.SUCCEEDED:
         raise Problem(409, f"job {job_id} is {job.status}; results exist once it has succeeded")
     with factory() as session:  # without the signals (deferred): /result reads the summary only
-        return session.get(Result, job_id)
+        result = session.get(Result, job_id)
+    assert result is not None, "a succeeded job has a result (stored in the same transaction)"
+    return result
 
 
 def _unpruned(result: Result) -> Result:
@@ -147,6 +156,7 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
     _unpruned(_result(factory, job_id, caller))
     with factory() as session:
         blob = blobs.signals_of(session, job_id)
+    assert blob is not None, "unpruned: its signals are stored"
     wanted = None if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
     try:
         stored = signals.read(blob, wanted)

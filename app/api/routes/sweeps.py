@@ -14,7 +14,14 @@ from sqlalchemy import select
 from starlette.background import BackgroundTask
 
 from app.api.deps import (
-    Caller, Factory, JobFilter, admit, check_callback, get_caller, get_factory, read_json_body,
+    Caller,
+    Factory,
+    JobFilter,
+    admit,
+    check_callback,
+    get_caller,
+    get_factory,
+    read_json_body,
 )
 from app.api.problems import Problem, documented, validated
 from app.api.schemas import DeliveryView, JobView, SweepMemberView, SweepView
@@ -173,6 +180,6 @@ def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depen
     if len(jobs) > limit:
         raise Problem(422, f"more than {limit} jobs match; narrow the filters (tag, defect, bearing)",
                       [{"field": "tag", "message": "too many jobs"}])
-    entries = [(job, i, 0, {}) for i, job in enumerate(jobs)]
+    entries: list[tuple] = [(job, i, 0, {}) for i, job in enumerate(jobs)]
     attrs = {"filters": {"tag": filters.tag, "defect": filters.defect, "bearing": filters.bearing}}
     return _dataset_response(factory, entries, format, channels, attrs, f"dataset.{format}")

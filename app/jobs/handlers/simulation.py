@@ -44,7 +44,7 @@ def run_scenario(scenario: dict, progress: Callable[[float], bool | None], repor
     except SimulationCancelled:
         raise JobStopped from None
     b = result.scenario["bearing"]
-    summary = {"provenance": result.info(),
+    summary: dict[str, object] = {"provenance": result.info(),
                "characteristic_frequencies": fault_frequencies(
                    b["n_balls"], b["ball_diameter"], b["pitch_diameter"],
                    result.scenario["operation"]["speed_hz"], b["contact_angle_deg"]).as_dict()}
