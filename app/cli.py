@@ -196,11 +196,12 @@ def _bearing_of(args: argparse.Namespace):
 def cmd_analyze(args: argparse.Namespace) -> None:
     import numpy as np
 
-    from app.analysis import AnalysisError, analyze
+    from app.analysis import AnalysisError, AnalysisOptions, analyze
+    from app.analysis.analyze import Band
     from app.analysis.readers import ChannelError, read_signal
 
     entry = _bearing_of(args)
-    band: str | tuple[float, float] | None = "kurtogram"
+    band: Band = "kurtogram"
     if args.full_band:
         band = None
     elif args.band:
@@ -221,10 +222,8 @@ def cmd_analyze(args: argparse.Namespace) -> None:
             raise CliError(f"the shaft speed is needed: {Path(args.signal).name} holds none (no omega column, "
                            f"no speed or rpm), give --speed-hz")
     try:
-        analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
-                           pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
-                           speed_hz=speed_hz, omega=omega, band=band,
-                           prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"))
+        options = AnalysisOptions(band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"))
+        analysis = analyze(signal.x, signal.fs, entry.geometry, speed_hz=speed_hz, omega=omega, options=options)
     except AnalysisError as exc:
         raise CliError(str(exc)) from None
     speed = f"{analysis.speed_hz:.3f} Hz" + (f" (from {source})" if source else "")

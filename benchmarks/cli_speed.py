@@ -76,8 +76,7 @@ s = read_signal({str(path)!r}, sample_rate={sample_rate!r})
 best = 1e9
 for _ in range(3):
     started = time.perf_counter()
-    analyze(s.x, s.fs, n_balls=b.n_balls, ball_diameter=b.ball_diameter, pitch_diameter=b.pitch_diameter,
-            contact_angle_deg=b.contact_angle_deg, speed_hz={speed_hz!r})
+    analyze(s.x, s.fs, b.geometry, speed_hz={speed_hz!r})
     best = min(best, time.perf_counter() - started)
 print(best)
 """

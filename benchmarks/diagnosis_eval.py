@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from app.analysis import analyze, fast_kurtogram, prewhiten, squared_envelope_spectrum  # noqa: E402
+from app.analysis import AnalysisOptions, analyze, fast_kurtogram, prewhiten, squared_envelope_spectrum  # noqa: E402
 from app.analysis.constants import SIMULATED_SENSOR_NOISE  # noqa: E402
 from app.analysis.faults import DEFECT_FAMILIES  # noqa: E402
 from app.engine import fault_frequencies, simulate  # noqa: E402
@@ -91,8 +91,7 @@ def evaluate(case: dict) -> dict:
     b = lookup_bearing(case["designation"])
     started = time.perf_counter()
     # The engine's signal is noise-free: the sensor's noise is added as for every simulation's analysis.
-    a = analyze(x, FS, n_balls=b.n_balls, ball_diameter=b.ball_diameter, pitch_diameter=b.pitch_diameter,
-                contact_angle_deg=b.contact_angle_deg, speed_hz=case["speed"], sensor_noise=SIMULATED_SENSOR_NOISE)
+    a = analyze(x, FS, b.geometry, speed_hz=case["speed"], options=AnalysisOptions(sensor_noise=SIMULATED_SENSOR_NOISE))
     seconds = time.perf_counter() - started
     features = {f.name: f.score for f in a.families if f.name in DEFECT_FAMILIES}
     return {**{k: v for k, v in case.items() if k != "scenario"}, "ours": a.diagnosis.label,

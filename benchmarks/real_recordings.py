@@ -39,7 +39,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.analysis import analyze  # noqa: E402
+from app.analysis import BearingGeometry, analyze  # noqa: E402
 from app.analysis.faults import CALIBRATION, DEFECT_FAMILIES  # noqa: E402
 from app.analysis.readers import read_signal  # noqa: E402
 from app.engine.frequencies import fault_frequencies  # noqa: E402
@@ -95,7 +95,7 @@ def evaluate(entry: dict, folder: Path, scratch: Path, with_peer: bool) -> dict:
     x, fs, speed = load(entry, folder, scratch)
     g = geometry(entry)
     started = time.perf_counter()
-    a = analyze(x, fs, speed_hz=speed, **g)
+    a = analyze(x, fs, BearingGeometry.of(g), speed_hz=speed)
     seconds = time.perf_counter() - started
     freqs = fault_frequencies(g["n_balls"], g["ball_diameter"], g["pitch_diameter"], speed, g["contact_angle_deg"])
     d = a.diagnosis

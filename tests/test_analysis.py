@@ -5,6 +5,8 @@ import pytest
 
 from app.analysis import (
     AnalysisError,
+    AnalysisOptions,
+    BearingGeometry,
     analyze,
     analyze_result,
     bandpass,
@@ -17,6 +19,7 @@ from app.analysis.faults import DEFECT_FAMILIES
 from app.engine import fault_frequencies, simulate
 from app.scenario import lookup_bearing
 
+PAPER = BearingGeometry(n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932)
 CASES = [("outer", "BPFO", "outer race"), ("inner", "BPFI", "inner race"), ("ball", "2xBSF", "ball")]
 
 
@@ -82,7 +85,7 @@ def test_synthetic_modulated_impulse_train_is_recovered_to_one_bin():
     assert abs(freqs[band][np.argmax(ses[band])] - fault) <= freqs[1] - freqs[0]
     # The same through analyze(): a paper bearing turning at the speed whose BPFO is 87.3 Hz.
     speed = fault / fault_frequencies(9, 0.00794, 0.03932, 1.0).bpfo
-    a = analyze(x, fs, n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932, speed_hz=speed)
+    a = analyze(x, fs, PAPER, speed_hz=speed)
     assert a.diagnosis.label == "outer race"
     assert abs(a.family("BPFO").harmonics[0].found - fault) <= freqs[1] - freqs[0]
 
@@ -99,8 +102,7 @@ def test_a_run_up_gives_sharp_order_lines_at_the_bpfo_order():
     assert line.found == pytest.approx(bpfo_order, rel=0.005) and line.ratio_db > 20
     assert a.diagnosis.label == "outer race"
     # Without order tracking the same line smears over the speed range.
-    fixed = analyze(result["acc_sensor"], result.sample_rate, n_balls=9, ball_diameter=0.00794,
-                    pitch_diameter=0.03932, speed_hz=float(np.mean(result["omega"])) / (2 * np.pi))
+    fixed = analyze(result["acc_sensor"], result.sample_rate, PAPER, speed_hz=float(np.mean(result["omega"])) / (2 * np.pi))
     assert fixed.family("BPFO").harmonics[0].ratio_db < line.ratio_db - 10
 
 
@@ -116,16 +118,16 @@ def test_a_run_up_gives_sharp_order_lines_at_the_bpfo_order():
 )
 def test_bad_signals_are_refused_with_a_reason(signal, fs, message):
     with pytest.raises(AnalysisError, match=message):
-        analyze(signal, fs, n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932, speed_hz=10.0)
+        analyze(signal, fs, PAPER, speed_hz=10.0)
 
 
 def test_bad_band_and_missing_speed_are_refused():
     x = np.random.default_rng(0).normal(size=20000)
     with pytest.raises(AnalysisError, match="does not fit"):
-        analyze(x, 10000.0, n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932, speed_hz=10.0,
-                band=(1000.0, 6000.0))
+        analyze(x, 10000.0, PAPER, speed_hz=10.0,
+                options=AnalysisOptions(band=(1000.0, 6000.0)))
     with pytest.raises(AnalysisError, match="shaft speed"):
-        analyze(x, 10000.0, n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932)
+        analyze(x, 10000.0, PAPER)
 
 
 def test_metrics_of_known_signals():
@@ -186,11 +188,9 @@ def test_a_strong_discrete_tone_is_separated_before_the_envelope():
     t = result["time"]
     masked = x + 5 * np.std(x) * np.sin(2 * np.pi * 23.3 * 29.95 * t)
     b = lookup_bearing("6205")
-    a = analyze(masked, result.sample_rate, n_balls=b.n_balls, ball_diameter=b.ball_diameter,
-                pitch_diameter=b.pitch_diameter, speed_hz=29.95)
+    a = analyze(masked, result.sample_rate, b.geometry, speed_hz=29.95)
     assert a.diagnosis.label == "inner race", a.diagnosis
-    plain = analyze(x, result.sample_rate, n_balls=b.n_balls, ball_diameter=b.ball_diameter,
-                    pitch_diameter=b.pitch_diameter, speed_hz=29.95)
+    plain = analyze(x, result.sample_rate, b.geometry, speed_hz=29.95)
     assert plain.prewhitened and plain.diagnosis.label == "inner race"
 
 
@@ -202,8 +202,7 @@ def test_the_diagnosis_does_not_depend_on_the_signal_unit(location):
     b = lookup_bearing("6205")
     answers = []
     for factor in (1e-4, 1 / 9.80665, 1.0, 1e4):
-        a = analyze(x * factor, result.sample_rate, n_balls=b.n_balls, ball_diameter=b.ball_diameter,
-                    pitch_diameter=b.pitch_diameter, speed_hz=29.95)
+        a = analyze(x * factor, result.sample_rate, b.geometry, speed_hz=29.95)
         answers.append((a.diagnosis.label, a.diagnosis.probabilities))
     label, reference = answers[0]
     for other, probabilities in answers[1:]:
@@ -220,7 +219,7 @@ def test_impacts_without_a_fault_period_are_undetermined_not_healthy():
     for start in rng.choice(n - 60, 300, replace=False):
         x[start:start + 60] += 12 * ring
     b = lookup_bearing("6205")
-    a = analyze(x, fs, n_balls=b.n_balls, ball_diameter=b.ball_diameter, pitch_diameter=b.pitch_diameter,
+    a = analyze(x, fs, b.geometry,
                 speed_hz=29.95)
     assert a.impulsiveness > 3
     assert a.diagnosis.label == "undetermined", a.diagnosis
@@ -233,3 +232,10 @@ def test_a_healthy_verdict_does_not_contradict_itself():
     assert a.diagnosis.label == "healthy", a.diagnosis
     # It names the strongest family with its probability, never a family that "stands out".
     assert "stands out" not in a.diagnosis.reason and "probability" in a.diagnosis.reason
+
+
+def test_a_diagnosis_of_no_family_is_undetermined_not_healthy():
+    from app.analysis import diagnose
+
+    d = diagnose([])
+    assert d.label == "undetermined" and d.confidence == 0.0 and d.probabilities == {}

@@ -1,7 +1,11 @@
 """What the documentation states about the code, checked against the code."""
 
+import doctest
+import importlib
 import re
 from pathlib import Path
+
+import pytest
 
 from app.core.config import Settings
 
@@ -22,3 +26,9 @@ def test_the_readme_lists_every_setting_and_no_other():
             assert float(documented[name].replace(" ", "")) == default, name
         else:
             assert documented[name].strip("`") == default, name
+
+
+@pytest.mark.parametrize("module", ["app.engine.frequencies", "app.engine.hydraulics", "app.analysis.analyze"])
+def test_the_examples_in_the_docstrings_run(module):
+    failed, tried = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert tried > 0 and failed == 0

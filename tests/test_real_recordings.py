@@ -28,8 +28,7 @@ def record(number: int, tmp_path: Path):
 def test_clear_records_are_diagnosed_in_g_and_in_m_s2_alike(number, tmp_path):
     entry, signal = record(number, tmp_path)
     b = lookup_bearing(entry["bearing"])
-    answers = [analyze(signal.x * factor, signal.fs, n_balls=b.n_balls, ball_diameter=b.ball_diameter,
-                       pitch_diameter=b.pitch_diameter, speed_hz=signal.speed_hz).diagnosis
+    answers = [analyze(signal.x * factor, signal.fs, b.geometry, speed_hz=signal.speed_hz).diagnosis
                for factor in (1.0, 9.80665)]
     assert answers[0].label == answers[1].label == entry["truth"], answers
     assert abs(answers[0].confidence - answers[1].confidence) <= 1e-6

@@ -119,9 +119,11 @@ def test_bad_signals_give_one_line_and_no_file(tmp_path, content, args, message)
 
 
 def test_the_report_states_the_search_the_analysis_used(outer_result, tmp_path):
-    from app.analysis import analyze_result
+    from app.analysis import AnalysisOptions, analyze_result
+    from app.analysis.constants import SIMULATED_SENSOR_NOISE
 
-    analysis = analyze_result(outer_result, "acc_sensor", tolerance=0.03, threshold=4.0)
+    options = AnalysisOptions(tolerance=0.03, threshold=4.0, sensor_noise=SIMULATED_SENSOR_NOISE)
+    analysis = analyze_result(outer_result, "acc_sensor", options)
     pdf = tmp_path / "custom.pdf"
     write_pdf(report_for_simulation(outer_result, "acc_sensor", analysis=analysis), pdf)
     text = subprocess.run(["pdftotext", "-l", "1", str(pdf), "-"], capture_output=True, text=True, check=True).stdout

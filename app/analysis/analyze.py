@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
+from typing import Literal
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from app.analysis.faults import (
 from app.analysis.kurtogram import Kurtogram, band_kurtosis, fast_kurtogram
 from app.analysis.metrics import SignalMetrics, signal_metrics
 from app.analysis.order import envelope_order_spectrum
-from app.engine.frequencies import FaultFrequencies, fault_frequencies
+from app.engine.frequencies import BearingGeometry, FaultFrequencies
 
 # Above this relative spread of the speed the spectrum is taken against shaft orders.
 VARIABLE_SPEED = 0.01
@@ -38,8 +39,57 @@ FLOOR_WIDTH = 2.0  # a line's local floor is taken over +- this many shaft order
 USABLE_FRACTION = 0.8  # of the Nyquist band: above it lies the anti-aliasing filter's roll-off
 
 
+Band = Literal["kurtogram", "full"] | tuple[float, float] | None
+Domain = Literal["frequency", "order"]
+BandSource = Literal["kurtogram", "full", "manual"]
+
+
 class AnalysisError(ValueError):
     """The signal or the parameters cannot be analysed; the message says why."""
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """How :func:`analyze` looks at a signal; every field has the default the service uses.
+
+    Attributes
+    ----------
+    band : {"kurtogram", "full"}, (low, high) or None
+        ``"kurtogram"``: the band of largest spectral kurtosis, or the whole usable band where that
+        shows a fault family more clearly; ``(low, high)`` in Hz; ``"full"`` or None: the whole
+        band.
+    prewhitening : bool or "auto"
+        Cepstral pre-whitening before the band-pass (``"auto"`` is True: measured on real
+        recordings, the envelope of a signal that is not whitened is dominated by its discrete
+        components; docs/validation.md).
+    harmonics : int
+        Harmonics searched per family.
+    tolerance : float
+        Relative half-width of the search around each line.
+    threshold : float
+        Significance in sigma at which a line is reported as detected.
+    sensor_noise : float or None
+        RMS of a sensor's white noise to add first, in the signal's unit: for a noise-free
+        simulated signal, which a real sensor never delivers (its flawless periodicity would read
+        as a defect's); None for a measurement.  Seeded: the analysis stays reproducible.
+    calibration : Calibration
+        The diagnosis' logistic model (:class:`~app.analysis.faults.Calibration`).
+    """
+
+    band: Band = "kurtogram"
+    prewhitening: bool | Literal["auto"] = "auto"
+    harmonics: int = 5
+    tolerance: float = 0.01
+    threshold: float = DETECTION_SIGMA
+    sensor_noise: float | None = None
+    calibration: Calibration = CALIBRATION
+
+    def but(self, **changes) -> AnalysisOptions:
+        """These options with ``changes`` (``dataclasses.replace``)."""
+        return replace(self, **changes)
+
+
+DEFAULT_OPTIONS = AnalysisOptions()
 
 
 @dataclass
@@ -52,13 +102,13 @@ class Analysis:
 
     fs: float
     band: tuple[float, float]
-    band_source: str
+    band_source: BandSource
     band_kurtosis: float
     impulsiveness: float  # the largest spectral kurtosis of the kurtogram (or the band's): healthy's counter-evidence
     kurtogram: Kurtogram | None
     speed_hz: float
     speed_spread: float
-    domain: str
+    domain: Domain
     frequencies: FaultFrequencies
     spectrum_x: np.ndarray
     spectrum: np.ndarray
@@ -141,11 +191,8 @@ def _strongest(view: dict) -> float:
     return max((f.score for f in view["families"] if f.name in DEFECT_FAMILIES and f.resolvable), default=0.0)
 
 
-def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pitch_diameter: float,
-            contact_angle_deg: float = 0.0, speed_hz: float | None = None, omega: np.ndarray | None = None,
-            band: str | tuple[float, float] | None = "kurtogram", prewhitening: bool | str = "auto",
-            harmonics: int = 5, tolerance: float = 0.01, threshold: float = DETECTION_SIGMA,
-            sensor_noise: float | None = None, calibration: Calibration = CALIBRATION,
+def analyze(x: np.ndarray, fs: float, bearing: BearingGeometry, *, speed_hz: float | None = None,
+            omega: np.ndarray | None = None, options: AnalysisOptions = DEFAULT_OPTIONS,
             checkpoint: Callable[[], None] | None = None) -> Analysis:
     """Envelope analysis of a vibration signal of a rolling-element bearing.
 
@@ -156,31 +203,58 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
 
     Parameters
     ----------
-    x : (n,) signal (any unit; accelerations in m/s^2 from the engine)
-    fs : sample rate, Hz
-    n_balls, ball_diameter, pitch_diameter, contact_angle_deg : bearing geometry (m, degrees)
-    speed_hz : constant shaft speed, Hz; or
-    omega : (n,) shaft speed at every sample, rad/s (a varying speed switches to shaft orders)
-    band : ``"kurtogram"`` (the band of largest spectral kurtosis, or the whole band where that
-        shows a fault family more clearly), ``(low, high)`` Hz, or ``None``/``"full"`` for the
-        whole usable band
-    prewhitening : cepstral pre-whitening before the band-pass: True, False, or ``"auto"``
-        (True: measured on real recordings, the envelope of a signal that is not whitened is
-        dominated by its discrete components; docs/validation.md)
-    harmonics, tolerance, threshold : family search, see :func:`evaluate_families`
-    sensor_noise : RMS of a sensor's white noise to add before the analysis, units of ``x``: for
-        a noise-free simulated signal, which a real sensor would never deliver (its flawless
-        periodicity would read as a defect's); ``None`` for a measurement, which has its own
-        noise.  The noise is seeded: the analysis stays reproducible.
-    calibration : the diagnosis' logistic model (:class:`~app.analysis.faults.Calibration`)
-    checkpoint : called between the stages (and the kurtogram's levels); a job's stop check,
-        which may raise to end the analysis
+    x : (n,) array_like
+        The signal, any unit (accelerations in m/s^2 from the engine).
+    fs : float
+        Sample rate, Hz.
+    bearing : BearingGeometry
+        The bearing's geometry (``BearingGeometry.of(lookup_bearing("6205"))`` for a catalog one).
+    speed_hz : float, optional
+        Constant shaft speed, Hz; or
+    omega : (n,) array_like, optional
+        Shaft speed at every sample, rad/s (a varying speed switches to shaft orders).
+    options : AnalysisOptions, optional
+        Band, pre-whitening, family search, sensor noise and calibration.
+    checkpoint : callable, optional
+        Called between the stages (and the kurtogram's levels): a job's stop check, which may
+        raise to end the analysis.
+
+    Returns
+    -------
+    Analysis
+        The band, the squared envelope spectrum, every family's lines and the diagnosis.
 
     Raises
     ------
-    AnalysisError : empty, too short, non-finite or constant signal; no speed; a band outside
-        0-fs/2.
+    AnalysisError
+        Empty, too short, non-finite or constant signal; no speed; a band outside 0-fs/2.
+
+    Notes
+    -----
+    A bearing fault's impacts are not strictly periodic: the balls slip by a percent or two, which
+    makes the signal cyclostationary.  Cepstral pre-whitening removes what is strictly periodic (the
+    shaft's and the gears' discrete components), so a synthetic train of identical impacts at exact
+    intervals is removed with them; give a synthetic signal its slip.
+
+    Examples
+    --------
+    An outer-race fault: 3 kHz rings at BPFO (35.9 Hz) with 1 % random slip, in noise, 2 s at 20 kHz.
+
+    >>> import numpy as np
+    >>> paper = BearingGeometry(n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932)
+    >>> fs, bpfo = 20000.0, paper.frequencies(10.0).bpfo
+    >>> rng = np.random.default_rng(0)
+    >>> t = np.arange(int(2 * fs)) / fs
+    >>> x = 0.5 * rng.standard_normal(t.size)
+    >>> for t0 in np.cumsum(rng.normal(1 / bpfo, 0.01 / bpfo, 70)):
+    ...     ring = np.clip(t - t0, 0.0, None)  # s since the impact
+    ...     x += (t >= t0) * np.exp(-1000 * ring) * np.sin(2 * np.pi * 3000 * ring)
+    >>> a = analyze(x, fs, paper, speed_hz=10.0)
+    >>> a.diagnosis.label, a.family("BPFO").n_detected
+    ('outer race', 3)
     """
+    band, harmonics, tolerance, threshold = options.band, options.harmonics, options.tolerance, options.threshold
+    sensor_noise, prewhitening = options.sensor_noise, options.prewhitening
     x = _check_signal(x, fs)
     if omega is not None:
         omega = np.asarray(omega, dtype=float).ravel()
@@ -195,7 +269,7 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
     if not speed_hz > 0:
         raise AnalysisError("the shaft speed must be positive")
     try:
-        freqs = fault_frequencies(n_balls, ball_diameter, pitch_diameter, speed_hz, contact_angle_deg)
+        freqs = bearing.frequencies(speed_hz)
     except ValueError as exc:
         raise AnalysisError(f"bearing geometry: {exc}") from None
 
@@ -243,21 +317,19 @@ def analyze(x: np.ndarray, fs: float, *, n_balls: int, ball_diameter: float, pit
         fs=fs, band=chosen, band_source=view["band_source"], band_kurtosis=sk, kurtogram=kurtogram,
         speed_hz=speed_hz, speed_spread=spread, domain=view["domain"], frequencies=view["frequencies"],
         spectrum_x=view["spectrum_x"], spectrum=view["spectrum"], families=view["families"],
-        diagnosis=diagnose(view["families"], calibration, impulsiveness=impulsiveness),
+        diagnosis=diagnose(view["families"], options.calibration, impulsiveness=impulsiveness),
         impulsiveness=impulsiveness, sensor_noise=sensor_noise, tolerance=tolerance,
         threshold=threshold, metrics_raw=signal_metrics(x), metrics_band=signal_metrics(filtered), prewhitened=whiten,
     )
 
 
-def analyze_result(result, channel: str = "acc_sensor", **options) -> Analysis:
-    """:func:`analyze` for a :class:`~app.engine.SimulationResult`: its bearing and its speed, and
-    the noise of an industrial accelerometer (``SIMULATED_SENSOR_NOISE``, m/s^2) on the engine's
-    noise-free signal unless ``sensor_noise`` says otherwise."""
-    bearing = result.scenario["bearing"]
+def analyze_result(result, channel: str = "acc_sensor", options: AnalysisOptions | None = None,
+                   checkpoint: Callable[[], None] | None = None) -> Analysis:
+    """:func:`analyze` for a :class:`~app.engine.SimulationResult`: its bearing and its speed; by
+    default with the noise of an industrial accelerometer (``SIMULATED_SENSOR_NOISE``, m/s^2) on
+    the engine's noise-free signal."""
     omega = result.channels.get("omega")
-    if omega is None:
-        options.setdefault("speed_hz", result.scenario["operation"]["speed_hz"])
-    options.setdefault("sensor_noise", SIMULATED_SENSOR_NOISE)
-    return analyze(result.channels[channel], result.sample_rate, n_balls=bearing["n_balls"],
-                   ball_diameter=bearing["ball_diameter"], pitch_diameter=bearing["pitch_diameter"],
-                   contact_angle_deg=bearing["contact_angle_deg"], omega=omega, **options)
+    speed_hz = None if omega is not None else result.scenario["operation"]["speed_hz"]
+    options = options or DEFAULT_OPTIONS.but(sensor_noise=SIMULATED_SENSOR_NOISE)
+    return analyze(result.channels[channel], result.sample_rate, BearingGeometry.of(result.scenario["bearing"]),
+                   speed_hz=speed_hz, omega=omega, options=options, checkpoint=checkpoint)

@@ -366,6 +366,8 @@ def diagnose(results: list[FamilyResult], calibration: Calibration = CALIBRATION
     defect = [r for r in results if r.name in DEFECT_FAMILIES and r.resolvable]
     unresolved = [r.name for r in results if r.name in DEFECT_FAMILIES and not r.resolvable]
     short = f"; {', '.join(unresolved)} not searched: the record is too short for them" if unresolved else ""
+    if not defect:  # no evidence either way: not healthy at confidence 1
+        return Diagnosis("undetermined", None, 0.0, "no defect family was searched" + short, {}, ())
     answer, confidence, exact, candidates = verdict({r.name: r.score for r in defect}, impulsiveness, calibration,
                                                     decision_probability)
     probabilities = {label: round(p, 4) for label, p in exact.items()}

@@ -1,5 +1,7 @@
 """Characteristic defect frequencies of a rolling-element bearing (paper eq. 38-42)."""
 
+from __future__ import annotations
+
 import math
 from dataclasses import asdict, dataclass
 
@@ -67,6 +69,46 @@ def fault_frequencies(
         ftf=ftf,
         edf=2 * bsf,
     )
+
+
+@dataclass(frozen=True)
+class BearingGeometry:
+    """The kinematic geometry of a ball bearing: what its characteristic frequencies depend on.
+
+    Attributes
+    ----------
+    n_balls : int
+        Number of rolling elements n_b.
+    ball_diameter, pitch_diameter : float
+        D_b and D_p, m.
+    contact_angle_deg : float
+        Contact angle alpha, degrees.
+
+    Examples
+    --------
+    >>> paper = BearingGeometry(n_balls=9, ball_diameter=0.00794, pitch_diameter=0.03932)
+    >>> f = paper.frequencies(shaft_hz=10.0)
+    >>> round(f.bpfo, 3), round(f.bpfi, 3), round(f.ftf, 3)
+    (35.913, 54.087, 3.99)
+    """
+
+    n_balls: int
+    ball_diameter: float
+    pitch_diameter: float
+    contact_angle_deg: float = 0.0
+
+    def frequencies(self, shaft_hz: float) -> FaultFrequencies:
+        """:func:`fault_frequencies` of this bearing at ``shaft_hz`` (Hz)."""
+        return fault_frequencies(self.n_balls, self.ball_diameter, self.pitch_diameter, shaft_hz,
+                                 self.contact_angle_deg)
+
+    @classmethod
+    def of(cls, source) -> BearingGeometry:
+        """The geometry of a mapping with the four keys (a scenario's ``bearing``) or of an object
+        with the four attributes (a catalog entry)."""
+        values = source if isinstance(source, dict) else vars(source)
+        return cls(int(values["n_balls"]), float(values["ball_diameter"]), float(values["pitch_diameter"]),
+                   float(values.get("contact_angle_deg") or 0.0))
 
 
 def diameter_ratio(ball_diameter: float, pitch_diameter: float, contact_angle_deg: float = 0.0) -> float:

@@ -112,17 +112,16 @@ def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | N
     """(signal, analysis, bearing entry, where the speed came from or None); raises AnalysisError
     (bad file, too short, no speed) or KeyError (bearing).  ``checkpoint`` as for
     :func:`app.analysis.analyze`."""
-    from app.analysis import analyze
+    from app.analysis import AnalysisOptions, analyze
+    from app.analysis.analyze import Band
 
     entry = request.bearing_entry()
     signal = read_upload(content, request, max_values)
-    band = None if request.full_band else ((request.band_low, request.band_high)
-                                          if request.band_low and request.band_high else "kurtogram")
+    band: Band = None if request.full_band else ((request.band_low, request.band_high)
+                                                if request.band_low and request.band_high else "kurtogram")
     speed_hz, omega, source = speed_of(request, signal)
-    analysis = analyze(signal.x, signal.fs, n_balls=entry.n_balls, ball_diameter=entry.ball_diameter,
-                       pitch_diameter=entry.pitch_diameter, contact_angle_deg=entry.contact_angle_deg,
-                       speed_hz=speed_hz, omega=omega, band=band, prewhitening=request.prewhiten,
-                       checkpoint=checkpoint)
+    analysis = analyze(signal.x, signal.fs, entry.geometry, speed_hz=speed_hz, omega=omega,
+                       options=AnalysisOptions(band=band, prewhitening=request.prewhiten), checkpoint=checkpoint)
     return signal, analysis, entry, source
 
 

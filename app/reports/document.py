@@ -10,7 +10,7 @@ import numpy as np
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
-from app.analysis.analyze import Analysis
+from app.analysis.analyze import Analysis, AnalysisOptions
 from app.analysis.envelope import amplitude_spectrum
 from app.analysis.faults import DEFECT_FAMILIES
 from app.reports.figures import (
@@ -254,12 +254,12 @@ def write_pngs(report: ReportInput, folder: str | Path, figures: dict[str, Figur
 
 
 def report_for_simulation(result, channel: str = "acc_sensor", analysis: Analysis | None = None,
-                          **options) -> ReportInput:
+                          options: AnalysisOptions | None = None) -> ReportInput:
     """A report of one channel of a :class:`~app.engine.SimulationResult`."""
     from app.analysis.analyze import analyze_result
     from app.scenario.channels import describe_channel
 
-    analysis = analysis or analyze_result(result, channel, **options)
+    analysis = analysis or analyze_result(result, channel, options)
     name = result.scenario.get("name") or "simulation"
     return ReportInput(
         title=f"Bearing test bench: {name}", time=result.channels["time"], signal=result.channels[channel],

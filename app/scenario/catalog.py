@@ -9,6 +9,8 @@ so that the fault orders match the published ones.
 import math
 from dataclasses import dataclass
 
+from app.engine.frequencies import BearingGeometry
+
 INCH = 0.0254
 
 
@@ -20,6 +22,10 @@ class CatalogBearing:
     ball_diameter: float  # m
     pitch_diameter: float  # m
     contact_angle_deg: float = 0.0
+
+    @property
+    def geometry(self) -> BearingGeometry:
+        return BearingGeometry(self.n_balls, self.ball_diameter, self.pitch_diameter, self.contact_angle_deg)
 
 
 _ENTRIES = (

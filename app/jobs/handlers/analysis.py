@@ -20,16 +20,14 @@ def run(job, context: JobContext) -> JobOutput:
 
 def reference_analysis(stored: bytes, summary: dict):
     """The analysis of a stored simulation (its signals file and summary), for the comparison page."""
-    from app.analysis import analyze
+    from app.analysis import AnalysisOptions, BearingGeometry, analyze
     from app.analysis.constants import SIMULATED_SENSOR_NOISE
 
     channel = summary["analysis"]["channel"]
     run = signals.read(stored, ["time", channel])
     x, t = run.channels[channel], run.channels["time"]
-    b = run.scenario["bearing"]
-    return analyze(x.astype(float), 1 / (t[1] - t[0]), n_balls=b["n_balls"], ball_diameter=b["ball_diameter"],
-                   pitch_diameter=b["pitch_diameter"], contact_angle_deg=b["contact_angle_deg"],
-                   speed_hz=summary["analysis"]["speed_hz"], sensor_noise=SIMULATED_SENSOR_NOISE)
+    return analyze(x.astype(float), 1 / (t[1] - t[0]), BearingGeometry.of(run.scenario["bearing"]),
+                   speed_hz=summary["analysis"]["speed_hz"], options=AnalysisOptions(sensor_noise=SIMULATED_SENSOR_NOISE))
 
 
 def run_analysis(content: bytes, request: AnalysisRequest, reference=None, checkpoint=lambda progress=None: None,
