@@ -173,3 +173,57 @@ def channel_names(source: bytes | str | Path) -> list[str]:
     """The channels of a signals file, in its order, without reading them."""
     with zipfile.ZipFile(io.BytesIO(source) if isinstance(source, bytes) else source) as archive:
         return [k for k in _members(archive, None) if k not in RESERVED]
+
+
+# The formats a signals file is downloaded in, and their media types.
+EXPORT_MEDIA_TYPES = {"npz": "application/octet-stream", "csv": "text/csv", "h5": "application/x-hdf5",
+                      "mat": "application/octet-stream"}
+
+
+def export(stored: SignalsFile, fmt: str) -> bytes:
+    """``stored`` as a file of format ``fmt`` (a key of EXPORT_MEDIA_TYPES).
+
+    npz: the signals file itself (float64 where stored so); csv: a header row of channel names,
+    a row per sample; h5: a gzip dataset per channel with its unit and description, the scenario
+    and metadata JSON as file attributes; mat: a variable per channel (MATLAB names), the
+    scenario and metadata as JSON strings.
+    """
+    data = stored.channels
+    extras = {"scenario": stored.scenario_text, "metadata": stored.metadata_text}
+    buffer = io.BytesIO()
+    if fmt == "npz":
+        write_npz(buffer, data, stored.scenario_text, stored.metadata_text)
+    elif fmt == "csv":
+        np.savetxt(buffer, np.column_stack(list(data.values())), delimiter=",", header=",".join(data), comments="",
+                   fmt="%.9g")
+    elif fmt == "h5":
+        import h5py
+
+        with h5py.File(buffer, "w") as h5:
+            units = stored.metadata.get("units", {})
+            for name, values in data.items():
+                dataset = h5.create_dataset(name, data=values, compression="gzip")
+                known = _described(name)
+                dataset.attrs["unit"] = units.get(name) or (known.unit if known else "")
+                if known:
+                    dataset.attrs["description"] = known.description
+            for name, text in extras.items():
+                h5.attrs[name] = str(text)
+    elif fmt == "mat":
+        from scipy.io import savemat
+
+        savemat(buffer, {**{k: v.astype(float) for k, v in data.items()}, **extras})
+    else:
+        raise ValueError(f"unknown export format {fmt!r}: one of {', '.join(EXPORT_MEDIA_TYPES)}")
+    return buffer.getvalue()
+
+
+def _described(name: str):
+    """The channel's unit and description, None for a name the engine does not record (a measured
+    signal's own column)."""
+    from app.scenario.channels import describe_channel
+
+    try:
+        return describe_channel(name)
+    except (KeyError, ValueError):
+        return None

@@ -1,7 +1,8 @@
 """Request handling in process (FastAPI's TestClient, a real SQLite file, no workers): status
 codes, problem documents, limits and links, without starting a server."""
 
-from app.core.config import get_settings
+from app.api.deps import get_app_settings
+from app.core.config import Settings
 
 CASE_A = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
           "simulation": {"duration": 0.5, "sample_rate": 20000}}
@@ -29,19 +30,17 @@ def test_an_invalid_scenario_names_its_field_and_queues_nothing(api):
     assert api.get("/v1/jobs").json()["jobs"] == []
 
 
-def test_the_server_s_limits_are_its_own_not_the_scenario_s(api, monkeypatch):
+def test_the_server_s_limits_are_its_own_not_the_scenario_s(api):
     long = {**CASE_A, "simulation": {"duration": 30, "sample_rate": 50000}}
     refused = api.post("/v1/jobs", json={"scenario": long})
     assert refused.status_code == 422
     assert [e["field"] for e in refused.json()["errors"]] == ["scenario.simulation.duration"]
     assert "this server's limit of 1000000" in refused.json()["detail"]
-    monkeypatch.setenv("BENCH_MAX_SAMPLES_PER_CHANNEL", "2000000")
-    get_settings.cache_clear()
+    api.app.dependency_overrides[get_app_settings] = lambda: Settings(max_samples_per_channel=2_000_000)
     try:
         assert api.post("/v1/jobs", json={"scenario": long}).status_code == 202
     finally:
-        monkeypatch.delenv("BENCH_MAX_SAMPLES_PER_CHANNEL")
-        get_settings.cache_clear()
+        api.app.dependency_overrides.clear()
 
 
 def test_a_sweep_member_over_the_server_s_limit_refuses_the_whole_sweep(api):
@@ -81,3 +80,15 @@ def test_the_docs_are_served_from_the_package_without_internet(api):
         assert sources and all(s.startswith("/") for s in sources), sources  # nothing from a CDN
         for source in sources:
             assert api.get(source).status_code == 200, source
+
+
+def test_routes_take_their_settings_from_the_app_not_the_environment(api):
+    """``SettingsDep`` is the app's settings: a test (or an embedding) overrides it per app."""
+    body = {"scenario": {"simulation": {"duration": 0.01}}, "tags": ["x" * 50]}
+    api.app.dependency_overrides[get_app_settings] = lambda: Settings(max_request_bytes=50)
+    try:
+        small = api.post("/v1/jobs", json=body)
+    finally:
+        api.app.dependency_overrides.clear()
+    assert small.status_code == 413 and small.headers["content-type"] == "application/problem+json"
+    assert api.post("/v1/jobs", json=body).status_code == 202  # the default limit is a megabyte

@@ -1,18 +1,25 @@
-"""Dependencies of the routes: the session factory, the caller's identity, the JSON body, the
-job filters of listings and datasets."""
+"""Dependencies of the routes: the session factory, the caller's identity, the server's settings,
+the JSON body, the job filters of listings and datasets.
+
+A route takes them as ``FactoryDep``, ``CallerDep`` and ``SettingsDep`` (``Annotated``
+dependencies, as in FastAPI's full-stack template), so that a test replaces any of them with
+``app.dependency_overrides``; the settings are the app's (``create_app(..., settings=...)``),
+read once, not from the environment at every request."""
 
 from __future__ import annotations
 
 import json
 import re
 from dataclasses import dataclass
+from typing import Annotated
 
-from fastapi import Header, Query, Request
+from fastapi import Depends, Header, Query, Request
 from sqlalchemy import true
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.api.problems import Problem
 from app.auth.keys import find_key
+from app.core.config import Settings
 from app.jobs import queue
 from app.scenario.catalog import lookup_bearing
 from app.store.models import Job
@@ -47,6 +54,10 @@ def get_factory(request: Request) -> sessionmaker[Session]:
     return request.app.state.factory
 
 
+def get_app_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
 def get_caller(request: Request, authorization: str | None = Header(None)) -> Caller:
     if not request.app.state.auth:
         return LOCAL_USER
@@ -57,6 +68,11 @@ def get_caller(request: Request, authorization: str | None = Header(None)) -> Ca
     if key is None:
         raise Problem(401, "unknown, revoked or expired API key", headers={"WWW-Authenticate": "Bearer"})
     return Caller(id=key.id, name=key.name, admin=key.admin, team=key.team)
+
+
+FactoryDep = Annotated[sessionmaker[Session], Depends(get_factory)]
+CallerDep = Annotated[Caller, Depends(get_caller)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
 JSON_TYPES = ("application/json", "application/problem+json")
@@ -81,7 +97,7 @@ async def read_body(request: Request, limit: int) -> bytes:
     return b"".join(chunks)
 
 
-async def read_json_body(request: Request, settings) -> dict:
+async def read_json_body(request: Request, settings: Settings) -> dict:
     """The request body as a JSON object: 413 over the size limit, 415 for another content type,
     400 if not JSON or nested deeper than MAX_JSON_DEPTH, 422 if empty or not an object."""
     # No type is taken as JSON; a browser's cross-site form (text/plain, form types) is refused.
@@ -90,20 +106,20 @@ async def read_json_body(request: Request, settings) -> dict:
     body = await read_body(request, settings.max_request_bytes)
     if not body.strip():
         message = "a JSON object is required"
-        raise Problem(422, f"body: {message}", [{"field": "body", "message": message}])
+        raise Problem.field("body", message)
     if ESCAPED_NUL.search(body):  # PostgreSQL cannot store it in text; nobody means it
         message = "NUL characters (\\u0000) are not accepted"
-        raise Problem(422, f"body: {message}", [{"field": "body", "message": message}])
+        raise Problem.field("body", message)
     if json_depth(body) > MAX_JSON_DEPTH:
         message = f"nested deeper than {MAX_JSON_DEPTH} levels"
-        raise Problem(400, f"body: {message}", [{"field": "body", "message": message}])
+        raise Problem.field("body", message, 400)
     try:
         document = json.loads(body)
     except ValueError as exc:
-        raise Problem(400, f"body: not valid JSON ({exc})", [{"field": "body", "message": "not valid JSON"}]) from None
+        raise Problem.field("body", "not valid JSON", 400, detail=f"body: not valid JSON ({exc})") from None
     if not isinstance(document, dict):
         message = f"a JSON object is required, not {type(document).__name__.replace('dict', 'object')}"
-        raise Problem(422, f"body: {message}", [{"field": "body", "message": message}])
+        raise Problem.field("body", message)
     return document
 
 
@@ -137,20 +153,20 @@ def json_depth(body: bytes) -> int:
     return deepest
 
 
-def admit(factory: Factory, caller: Caller, settings, jobs: int, priority: int = 0) -> None:
+def admit(factory: Factory, caller: Caller, settings: Settings, jobs: int, priority: int = 0) -> None:
     """Refuse a submission of ``jobs`` jobs the caller may not make: a priority above
     BENCH_MAX_USER_PRIORITY without being an admin (422), or more unfinished jobs than
     BENCH_MAX_QUEUED_PER_KEY (429).  Every path that queues work calls it."""
     if priority > settings.max_user_priority and not caller.admin:
         message = f"{priority} is above {settings.max_user_priority}, which only an admin may exceed"
-        raise Problem(422, f"priority: {message}", [{"field": "priority", "message": message}])
+        raise Problem.field("priority", message)
     queued = queue.unfinished(factory, caller.id)
     if queued + jobs > settings.max_queued_per_key:
         raise Problem(429, f"this key has {queued} jobs queued or running and asks for {jobs} more; the limit is "
                            f"{settings.max_queued_per_key}", headers={"Retry-After": "10"})
 
 
-def check_callback(callback_url: str | None, settings) -> None:
+def check_callback(callback_url: str | None, settings: Settings) -> None:
     """Refuse a callback URL this server will not call (422): callbacks are off without a secret,
     and go to public addresses only (resolved now, and again when sent; docs/security.md).  It
     resolves a name: call it off the event loop."""
@@ -162,7 +178,7 @@ def check_callback(callback_url: str | None, settings) -> None:
     else:
         message = url_refusal(callback_url, settings.webhook_allow_private)
     if message:
-        raise Problem(422, f"callback_url: {message}", [{"field": "callback_url", "message": message}])
+        raise Problem.field("callback_url", message)
 
 
 class JobFilter:
@@ -184,7 +200,7 @@ class JobFilter:
             try:
                 designation = lookup_bearing(self.bearing).designation
             except KeyError as exc:
-                raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
+                raise Problem.field("bearing", exc.args[0], detail=exc.args[0]) from None
             query = query.where(Job.args.contains(f'"designation":"{designation}"'))
         if self.tag:
             query = query.where(Job.tags.contains(json.dumps(self.tag), autoescape=True))

@@ -13,6 +13,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 from app import __version__
 from app.api import openapi, problems
 from app.api.routes import analyses, catalog, jobs, operations, sweeps
+from app.core.config import Settings, get_settings
 from app.store.db import make_engine, session_factory
 from app.store.migrate import upgrade
 
@@ -45,12 +46,13 @@ class RequestLog:
 
 
 def create_app(database_url: str, auth: bool = True, migrate: bool = True,
-               allowed_hosts: list[str] | None = None) -> FastAPI:
+               allowed_hosts: list[str] | None = None, settings: Settings | None = None) -> FastAPI:
     """The API over the database at ``database_url`` (migrated on start unless ``migrate`` is False).
 
     ``auth=False`` serves a single local user without API keys (``bench serve --no-auth``, loopback only).
     ``allowed_hosts``: the Host headers answered (400 for any other: a DNS-rebinding page cannot
-    reach a loopback server by its own name); None answers every host.
+    reach a loopback server by its own name); None answers every host.  ``settings`` are what the
+    routes are given (``deps.SettingsDep``); by default the environment's, read here once.
     """
 
     @asynccontextmanager
@@ -68,6 +70,7 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True,
                                      "reports. Every body, parameter and error is described here; the scenario's "
                                      "fields with their units and bounds are in the Scenario schema.")
     app.state.auth = auth
+    app.state.settings = settings or get_settings()
     app.add_middleware(RequestLog)
     if allowed_hosts:
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)

@@ -46,6 +46,12 @@ class Problem(Exception):
         super().__init__(detail)
         self.status, self.detail, self.errors, self.headers = status, detail, errors, headers
 
+    @classmethod
+    def field(cls, field: str, message: str, status: int = 422, detail: str | None = None) -> Problem:
+        """A problem with one field: ``detail`` (by default "field: message") and the one entry of
+        ``errors`` that names it."""
+        return cls(status, detail or f"{field}: {message}", [{"field": field, "message": message}])
+
 
 def problem_response(status: int, detail: str, instance: str, errors: list[dict] | None = None,
                      headers: dict | None = None) -> JSONResponse:

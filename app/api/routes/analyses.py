@@ -5,17 +5,25 @@ from __future__ import annotations
 from functools import partial
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request, Response
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 # The readers (and the analysis they raise from) load with the API, not on the first upload: what
 # they cost in memory is the server's from its start, not a jump on some request.
 from app.analysis.analyze import AnalysisError
 from app.analysis.readers import ChannelError
-from app.api.deps import Caller, Factory, admit, content_type, get_caller, get_factory, read_body
+from app.api.deps import (
+    Caller,
+    CallerDep,
+    Factory,
+    FactoryDep,
+    SettingsDep,
+    admit,
+    content_type,
+    read_body,
+)
 from app.api.problems import Problem, documented
 from app.api.schemas import JobView
-from app.core.config import get_settings
 from app.jobs import queue
 from app.jobs.measured import AnalysisRequest, read_upload, stored_reference
 
@@ -36,30 +44,29 @@ router = APIRouter(prefix="/v1/analyses", tags=["analyses"], responses=documente
                  "text/tab-separated-values": {"schema": {"type": "string"}}}}},
              responses=documented(413, 415, 422, 429))
 async def submit_analysis(request: Request, response: Response, params: Annotated[AnalysisRequest, Query()],
-                          factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
-    settings = get_settings()
+                          factory: FactoryDep, caller: CallerDep, settings: SettingsDep) -> JobView:
     if content_type(request) not in UPLOAD_TYPES + ("",):  # untyped is taken as octet-stream
         raise Problem(415, f"the upload must be one of {', '.join(UPLOAD_TYPES)}, not {content_type(request)}")
     content = await read_body(request, settings.max_upload_bytes)
     try:
         params.bearing_entry()
     except KeyError as exc:
-        raise Problem(422, exc.args[0], [{"field": "bearing", "message": exc.args[0]}]) from None
+        raise Problem.field("bearing", exc.args[0], detail=exc.args[0]) from None
     await run_in_threadpool(admit, factory, caller, settings, 1)
     if params.compare_with and not await run_in_threadpool(_visible_reference, factory, caller, params.compare_with):
         message = "not a succeeded simulation job with an analysed, unpruned result"
-        raise Problem(422, f"compare_with: {message}", [{"field": "compare_with", "message": message}])
+        raise Problem.field("compare_with", message)
     try:
         # What the worker would refuse is refused now: a malformed file, a signal without a speed.
         signal = await run_in_threadpool(read_upload, content, params, settings.max_upload_values)
     except ChannelError as exc:  # an unknown channel, or several signals and none named: the file's listed
-        raise Problem(422, f"channel: {exc}", [{"field": "channel", "message": str(exc)}]) from None
+        raise Problem.field("channel", str(exc)) from None
     except AnalysisError as exc:
-        raise Problem(422, f"body: {exc}", [{"field": "body", "message": str(exc)}]) from None
+        raise Problem.field("body", str(exc)) from None
     if params.speed_hz is None and signal.omega is None and signal.speed_hz is None:
         message = ("the shaft speed is needed: give speed_hz, or upload a file that holds it (an omega column, "
                    "a speed or rpm scalar such as CWRU's X<nnn>RPM)")
-        raise Problem(422, f"speed_hz: {message}", [{"field": "speed_hz", "message": message}])
+        raise Problem.field("speed_hz", message)
     job, _ = await run_in_threadpool(partial(queue.insert, factory, "analysis", params, content=content,
                                              owner_id=caller.id, team=caller.team,
                                              max_attempts=settings.max_attempts, report=params.report))

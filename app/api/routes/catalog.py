@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter
 from sqlalchemy import text
 
-from app.api.deps import get_factory
+from app.api.deps import FactoryDep
 from app.api.problems import Problem, documented
 from app.engine.frequencies import fault_frequencies
 from app.scenario.catalog import BEARING_CATALOG, lookup_bearing
@@ -37,7 +37,7 @@ def get_bearing(designation: str) -> dict:
 
 @router.get("/healthz", tags=["health"], summary="Liveness and database reachability",
             responses=documented(503))
-def health(factory=Depends(get_factory)) -> dict:
+def health(factory: FactoryDep) -> dict:
     try:
         with factory() as session:
             session.execute(text("SELECT 1"))

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import base64
-import io
 import json
 
-import numpy as np
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from sqlalchemy import select
@@ -14,17 +12,17 @@ from sqlalchemy import select
 from app import signals
 from app.api.deps import (
     Caller,
+    CallerDep,
     Factory,
+    FactoryDep,
     JobFilter,
+    SettingsDep,
     admit,
     check_callback,
-    get_caller,
-    get_factory,
     read_json_body,
 )
 from app.api.problems import Problem, checked, documented, validated
 from app.api.schemas import DeliveryView, JobPage, JobRequest, JobView
-from app.core.config import get_settings
 from app.jobs import queue
 from app.scenario.limits import ScenarioLimits, check_limits
 from app.scenario.models import Scenario
@@ -51,13 +49,12 @@ def _job(factory: Factory, job_id: str, caller: Caller) -> Job:
              description="A retried submission with the same `Idempotency-Key` header (at most 200 characters) "
                          "returns the first job; with another body it is a 422.",
              responses=documented(400, 413, 415, 422, 429))
-async def submit_job(request: Request, response: Response, factory: Factory = Depends(get_factory),
-                     caller: Caller = Depends(get_caller)) -> JobView:
-    settings = get_settings()
+async def submit_job(request: Request, response: Response, factory: FactoryDep, caller: CallerDep,
+                     settings: SettingsDep) -> JobView:
     idempotency_key = request.headers.get("idempotency-key")
     if idempotency_key is not None and not 0 < len(idempotency_key) <= 200:
         message = "1 to 200 characters"
-        raise Problem(422, f"Idempotency-Key: {message}", [{"field": "Idempotency-Key", "message": message}])
+        raise Problem.field("Idempotency-Key", message)
     raw = await read_json_body(request, settings)
     payload = validated(JobRequest, raw)
     await run_in_threadpool(check_callback, payload.callback_url, settings)
@@ -80,13 +77,13 @@ def _submit(factory: Factory, caller: Caller, scenario: Scenario, payload: JobRe
                               max_attempts=settings.max_attempts, report=payload.report, reuse=payload.cache,
                               callback_url=payload.callback_url)
     except queue.IdempotencyConflict as exc:
-        raise Problem(422, str(exc), [{"field": "Idempotency-Key", "message": str(exc)}]) from None
+        raise Problem.field("Idempotency-Key", str(exc), detail=str(exc)) from None
     return job
 
 
 @router.get("/{job_id}", response_model=JobView, summary="Status, progress and links of a job",
             responses=documented(404))
-def get_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
+def get_job(job_id: str, factory: FactoryDep, caller: CallerDep) -> JobView:
     return JobView.of(_job(factory, job_id, caller))
 
 
@@ -95,7 +92,7 @@ def _cursor(job: Job) -> str:
 
 
 @router.get("", response_model=JobPage, summary="A page of jobs, newest first", responses=documented(422))
-def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def list_jobs(factory: FactoryDep, caller: CallerDep,
               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
               filters: JobFilter = Depends(), limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
     query = filters.apply(select(Job).where(caller.visible(Job)).order_by(Job.created_at.desc(), Job.id.desc()))
@@ -108,7 +105,7 @@ def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(
 
             created_at = datetime.fromisoformat(created)
         except (ValueError, UnicodeDecodeError):
-            raise Problem(422, "cursor: not a cursor this API returned", [{"field": "cursor", "message": "invalid"}]) from None
+            raise Problem.field("cursor", "invalid", detail="cursor: not a cursor this API returned") from None
         query = query.where((Job.created_at < created_at) | ((Job.created_at == created_at) & (Job.id < last_id)))
     with factory() as session:
         jobs = list(session.scalars(query.limit(limit + 1)))
@@ -119,7 +116,7 @@ def list_jobs(factory: Factory = Depends(get_factory), caller: Caller = Depends(
 
 @router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job (any of the team's)",
              responses=documented(404))
-def cancel_job(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> JobView:
+def cancel_job(job_id: str, factory: FactoryDep, caller: CallerDep) -> JobView:
     _job(factory, job_id, caller)  # a team's members may cancel each other's jobs (docs/security.md)
     return JobView.of(queue.cancel(factory, job_id))
 
@@ -144,14 +141,14 @@ def _unpruned(result: Result) -> Result:
 
 @router.get("/{job_id}/result", summary="Summary: provenance, characteristic frequencies, metrics, diagnosis",
             responses=documented(404, 409))
-def get_result(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> dict:
+def get_result(job_id: str, factory: FactoryDep, caller: CallerDep) -> dict:
     return json.loads(_result(factory, job_id, caller).summary)
 
 
 @router.get("/{job_id}/signals", summary="The signals as NPZ, CSV, HDF5 or MAT, optionally a channel selection",
             responses={200: {"content": {"application/octet-stream": {}, "text/csv": {}, "application/x-hdf5": {}}},
                        **documented(404, 409, 410, 422)})
-def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def get_signals(job_id: str, factory: FactoryDep, caller: CallerDep,
                 format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
     _unpruned(_result(factory, job_id, caller))
     with factory() as session:
@@ -162,39 +159,9 @@ def get_signals(job_id: str, factory: Factory = Depends(get_factory), caller: Ca
         stored = signals.read(blob, wanted)
     except KeyError as exc:
         available = ", ".join(signals.channel_names(blob))
-        raise Problem(422, f"channels: unknown {exc.args[0]}; available: {available}",
-                      [{"field": "channels", "message": f"unknown {exc.args[0]}"}]) from None
-    data = stored.channels
-    extras = {"scenario": stored.scenario_text, "metadata": stored.metadata_text}
-    buffer = io.BytesIO()
-    if format == "npz":
-        signals.write_npz(buffer, data, stored.scenario_text, stored.metadata_text)
-        media = "application/octet-stream"
-    elif format == "csv":
-        np.savetxt(buffer, np.column_stack(list(data.values())), delimiter=",", header=",".join(data), comments="",
-                   fmt="%.9g")
-        media = "text/csv"
-    elif format == "h5":
-        import h5py
-
-        with h5py.File(buffer, "w") as h5:
-            units = stored.metadata.get("units", {})
-            for name, values in data.items():
-                dataset = h5.create_dataset(name, data=values, compression="gzip")
-                known = describe(name)
-                dataset.attrs["unit"] = units.get(name) or (known.unit if known else "")
-                if known:
-                    dataset.attrs["description"] = known.description
-            for name, text in extras.items():
-                h5.attrs[name] = str(text)
-        media = "application/x-hdf5"
-    else:
-        from scipy.io import savemat
-
-        # MATLAB names: letters, digits, underscores; the scenario and metadata as JSON strings.
-        savemat(buffer, {**{k: v.astype(float) for k, v in data.items()}, **extras})
-        media = "application/octet-stream"
-    return Response(buffer.getvalue(), media_type=media,
+        raise Problem.field("channels", f"unknown {exc.args[0]}",
+                            detail=f"channels: unknown {exc.args[0]}; available: {available}") from None
+    return Response(signals.export(stored, format), media_type=signals.EXPORT_MEDIA_TYPES[format],
                     headers={"Content-Disposition": f'attachment; filename="{job_id}.{format}"'})
 
 
@@ -215,7 +182,7 @@ def _artefact(factory: Factory, job_id: str, caller: Caller, name: str, if_none_
 @router.get("/{job_id}/report.pdf", summary="The PDF report",
             responses={200: {"content": {"application/pdf": {}}}, 304: {"description": "Not modified (ETag)"},
                        **documented(404, 409, 410)})
-def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def get_report(job_id: str, factory: FactoryDep, caller: CallerDep,
                if_none_match: str | None = Header(None)) -> Response:
     return _artefact(factory, job_id, caller, "report.pdf", if_none_match)
 
@@ -223,25 +190,14 @@ def get_report(job_id: str, factory: Factory = Depends(get_factory), caller: Cal
 @router.get("/{job_id}/figures/{name}.png", summary="A report figure",
             responses={200: {"content": {"image/png": {}}}, 304: {"description": "Not modified (ETag)"},
                        **documented(404, 409, 410)})
-def get_figure(job_id: str, name: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def get_figure(job_id: str, name: str, factory: FactoryDep, caller: CallerDep,
                if_none_match: str | None = Header(None)) -> Response:
     return _artefact(factory, job_id, caller, f"{name}.png", if_none_match)
 
 
 @router.get("/{job_id}/deliveries", response_model=list[DeliveryView], summary="The job's completion webhook "
             "and how its delivery went", responses=documented(404))
-def get_deliveries(job_id: str, factory: Factory = Depends(get_factory),
-                   caller: Caller = Depends(get_caller)) -> list[DeliveryView]:
+def get_deliveries(job_id: str, factory: FactoryDep,
+                   caller: CallerDep) -> list[DeliveryView]:
     _job(factory, job_id, caller)
     return [DeliveryView.of(c) for c in delivery.deliveries(factory, "job", job_id)]
-
-
-def describe(name: str):
-    """The channel's unit and description, None for a name the engine does not record (a measured
-    signal's own column)."""
-    from app.scenario.channels import describe_channel
-
-    try:
-        return describe_channel(name)
-    except (KeyError, ValueError):
-        return None

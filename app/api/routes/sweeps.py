@@ -15,17 +15,17 @@ from starlette.background import BackgroundTask
 
 from app.api.deps import (
     Caller,
+    CallerDep,
     Factory,
+    FactoryDep,
     JobFilter,
+    SettingsDep,
     admit,
     check_callback,
-    get_caller,
-    get_factory,
     read_json_body,
 )
 from app.api.problems import Problem, documented, validated
 from app.api.schemas import DeliveryView, JobView, SweepMemberView, SweepView
-from app.core.config import get_settings
 from app.jobs import queue
 from app.scenario.limits import ScenarioLimits
 from app.store.status import UNFINISHED, JobStatus
@@ -52,9 +52,8 @@ def _status(factory: Factory, sweep_id: str, caller: Caller) -> service.SweepSta
 
 @router.post("", status_code=202, response_model=SweepView, summary="Create a sweep: its members are queued as jobs",
              responses=documented(400, 413, 415, 422, 429))
-async def create_sweep(request: Request, factory: Factory = Depends(get_factory),
-                       caller: Caller = Depends(get_caller)) -> SweepView:
-    settings = get_settings()
+async def create_sweep(request: Request, factory: FactoryDep, caller: CallerDep,
+                       settings: SettingsDep) -> SweepView:
     raw = await read_json_body(request, settings)
     sweep_request = validated(SweepRequest, raw)
     await run_in_threadpool(check_callback, sweep_request.callback_url, settings)
@@ -71,14 +70,14 @@ async def create_sweep(request: Request, factory: Factory = Depends(get_factory)
 
 @router.get("/{sweep_id}", response_model=SweepView, summary="Aggregate status and progress of a sweep",
             responses=documented(404))
-def get_sweep(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)) -> SweepView:
+def get_sweep(sweep_id: str, factory: FactoryDep, caller: CallerDep) -> SweepView:
     return SweepView.of(_status(factory, sweep_id, caller))
 
 
 @router.post("/{sweep_id}/cancel", response_model=SweepView, summary="Cancel every unfinished member",
              responses=documented(404))
-def cancel_sweep(sweep_id: str, factory: Factory = Depends(get_factory),
-                 caller: Caller = Depends(get_caller)) -> SweepView:
+def cancel_sweep(sweep_id: str, factory: FactoryDep,
+                 caller: CallerDep) -> SweepView:
     _status(factory, sweep_id, caller)  # any member of the team may cancel it (docs/security.md)
     service.cancel(factory, sweep_id)
     return SweepView.of(service.get(factory, sweep_id))
@@ -86,15 +85,15 @@ def cancel_sweep(sweep_id: str, factory: Factory = Depends(get_factory),
 
 @router.get("/{sweep_id}/deliveries", response_model=list[DeliveryView], summary="The sweep's completion webhook "
             "and how its delivery went", responses=documented(404))
-def sweep_deliveries(sweep_id: str, factory: Factory = Depends(get_factory),
-                     caller: Caller = Depends(get_caller)) -> list[DeliveryView]:
+def sweep_deliveries(sweep_id: str, factory: FactoryDep,
+                     caller: CallerDep) -> list[DeliveryView]:
     _status(factory, sweep_id, caller)
     return [DeliveryView.of(c) for c in delivery.deliveries(factory, "sweep", sweep_id)]
 
 
 @router.get("/{sweep_id}/jobs", response_model=list[SweepMemberView], summary="The members, in design order",
             responses=documented(404, 422))
-def sweep_jobs(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def sweep_jobs(sweep_id: str, factory: FactoryDep, caller: CallerDep,
                status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$")
                ) -> list[SweepMemberView]:
     _status(factory, sweep_id, caller)
@@ -108,7 +107,7 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
     wanted = [c for c in channels.split(",") if c and c != "time"] if channels else None
     known = set(json.loads(entries[0][0].args)["outputs"])
     if wanted and (unknown := [c for c in wanted if c not in known]):
-        raise Problem(422, f"channels: unknown {', '.join(unknown)}", [{"field": "channels", "message": "unknown"}])
+        raise Problem.field("channels", "unknown", detail=f"channels: unknown {', '.join(unknown)}")
     names, stored_attrs, rows = service.stored_rows(factory, entries, wanted)
     attrs = {**stored_attrs, **attrs}
     fd, path = tempfile.mkstemp(prefix="bench-dataset-", suffix=f".{fmt}")
@@ -125,7 +124,7 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
 
 @router.get("/{sweep_id}/dataset", summary="Every member's signals with a label table, as one HDF5 or NPZ file",
             responses={200: {"content": {MEDIA["h5"]: {}, MEDIA["npz"]: {}}}, **documented(404, 409, 422)})
-def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def sweep_dataset(sweep_id: str, factory: FactoryDep, caller: CallerDep,
                   format: str = Query("h5", pattern="^(h5|npz)$"), channels: str | None = None,
                   partial: bool = Query(False, description="export the succeeded members of an unfinished sweep")):
     status = _status(factory, sweep_id, caller)
@@ -143,7 +142,7 @@ def sweep_dataset(sweep_id: str, factory: Factory = Depends(get_factory), caller
 
 @router.get("/{sweep_id}/report.pdf", summary="The sweep report: parameters against SES line, kurtosis and RMS; "
             "every member's diagnosis", responses={200: {"content": {"application/pdf": {}}}, **documented(404, 409)})
-def sweep_report(sweep_id: str, factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller)):
+def sweep_report(sweep_id: str, factory: FactoryDep, caller: CallerDep):
     from app.reports.sweep import write_sweep_pdf
 
     status = _status(factory, sweep_id, caller)
@@ -164,12 +163,12 @@ def sweep_report(sweep_id: str, factory: Factory = Depends(get_factory), caller:
 
 @datasets.get("", summary="The signals of every succeeded job matching the filters, with a label table",
               responses={200: {"content": {MEDIA["h5"]: {}, MEDIA["npz"]: {}}}, **documented(409, 422)})
-def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depends(get_caller),
+def jobs_dataset(factory: FactoryDep, caller: CallerDep, settings: SettingsDep,
                  filters: JobFilter = Depends(), format: str = Query("h5", pattern="^(h5|npz)$"),
                  channels: str | None = None):
     from app.store.models import Job
 
-    limit = get_settings().max_sweep_members
+    limit = settings.max_sweep_members
     query = filters.apply(select(Job).where(Job.status == JobStatus.SUCCEEDED, Job.kind == "simulation",
                                             caller.visible(Job))
                           .order_by(Job.created_at, Job.id))
@@ -178,8 +177,8 @@ def jobs_dataset(factory: Factory = Depends(get_factory), caller: Caller = Depen
     if not jobs:
         raise Problem(409, "no succeeded job matches these filters")
     if len(jobs) > limit:
-        raise Problem(422, f"more than {limit} jobs match; narrow the filters (tag, defect, bearing)",
-                      [{"field": "tag", "message": "too many jobs"}])
+        raise Problem.field("tag", "too many jobs",
+                            detail=f"more than {limit} jobs match; narrow the filters (tag, defect, bearing)")
     entries: list[tuple] = [(job, i, 0, {}) for i, job in enumerate(jobs)]
     attrs = {"filters": {"tag": filters.tag, "defect": filters.defect, "bearing": filters.bearing}}
     return _dataset_response(factory, entries, format, channels, attrs, f"dataset.{format}")
