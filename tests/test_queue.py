@@ -1,6 +1,7 @@
 """The job queue on a real SQLite file and a real PostgreSQL database: claims, leases, rescue,
 idempotency, completion."""
 
+import json
 import multiprocessing
 import time
 from datetime import timedelta
@@ -314,7 +315,7 @@ def test_jobs_added_together_reuse_stored_results_of_their_own_team_only(databas
 def test_every_migration_up_and_down_keeps_the_stored_results(database_url):
     from sqlalchemy import text
 
-    revisions = [f"{n:04d}" for n in range(3, 10)]
+    revisions = [f"{n:04d}" for n in range(3, 11)]
     upgrade(database_url, "0002")
     engine = make_engine(database_url)
     with engine.begin() as connection:
@@ -340,3 +341,31 @@ def test_every_migration_up_and_down_keeps_the_stored_results(database_url):
     for revision in reversed(["0002"] + revisions[:-1]):
         downgrade(database_url, revision)
         assert results() == 1, f"down to {revision}"
+
+
+def test_a_job_is_labelled_at_insert_and_stored_jobs_by_the_migration(database_url):
+    """The filter columns: a simulation's catalog bearing and where its defects are."""
+    from sqlalchemy import text
+
+    upgrade(database_url, "0009")
+    engine = make_engine(database_url)
+    stored = {"a" * 32: ({"defects": [{"location": "inner"}], "bearing": {"designation": "6205"}}, ("6205", "inner")),
+              "b" * 32: ({"defects": [{"location": "outer"}, {"location": "ball"}], "bearing": {}}, (None, "mixed")),
+              "c" * 32: ({"defects": [], "bearing": {"designation": None}}, (None, "none"))}
+    with engine.begin() as connection:
+        for job_id, (args, _) in stored.items():
+            connection.execute(text("INSERT INTO jobs (id, status, priority, args, input_hash, tags, attempts, "
+                                    "max_attempts, progress, cancel_requested, created_at, kind, report, fair_rank) "
+                                    "VALUES (:id, 'succeeded', 0, :args, 'h', '[]', 1, 3, 1.0, false, "
+                                    "CURRENT_TIMESTAMP, 'simulation', true, 0)"), {"id": job_id, "args": json.dumps(args)})
+    engine.dispose()
+    upgrade(database_url)
+    factory = session_factory(make_engine(database_url))
+    with factory() as session:
+        for job_id, (_, labels) in stored.items():
+            job = session.get(Job, job_id)
+            assert (job.bearing, job.defect) == labels, job_id
+    both = load_scenario({"defects": [{"location": "outer"}, {"location": "outer", "angle_deg": 90}],
+                          "bearing": {"designation": "6205"}, "simulation": {"duration": 0.01}})
+    job, _ = queue.insert(factory, "simulation", both)
+    assert (job.bearing, job.defect) == ("6205", "outer")

@@ -227,7 +227,11 @@ def test_list_filters_by_defect_and_bearing(server):
         ball = c.post("/v1/jobs", json={"scenario": {**CASE_A, "defects": [{"location": "ball"}],
                                                      "bearing": {"designation": "6205"}}}).json()
         healthy = c.post("/v1/jobs", json={"scenario": {**CASE_A, "defects": []}}).json()
+        both = c.post("/v1/jobs", json={"scenario": {**CASE_A, "defects": [{"location": "outer"},
+                                                                           {"location": "ball"}]}}).json()
         by_ball = [j["id"] for j in c.get("/v1/jobs", params={"defect": "ball", "limit": 500}).json()["jobs"]]
+        by_mixed = [j["id"] for j in c.get("/v1/jobs", params={"defect": "mixed", "limit": 500}).json()["jobs"]]
+        assert both["id"] in by_mixed and both["id"] not in by_ball and ball["id"] not in by_mixed
         by_bearing = [j["id"] for j in c.get("/v1/jobs", params={"bearing": "6205-2RS", "limit": 500}).json()["jobs"]]
         by_none = [j["id"] for j in c.get("/v1/jobs", params={"defect": "none", "limit": 500}).json()["jobs"]]
         assert ball["id"] in by_ball and ball["id"] in by_bearing and healthy["id"] not in by_ball

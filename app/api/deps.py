@@ -21,8 +21,8 @@ from app.api.problems import Problem
 from app.auth.keys import find_key
 from app.core.config import Settings
 from app.jobs import queue
+from app.jobs.service import JobFilters
 from app.scenario.catalog import lookup_bearing
-from app.store.models import Job
 from app.webhooks.addresses import url_refusal
 
 Factory = sessionmaker[Session]
@@ -182,26 +182,20 @@ def check_callback(callback_url: str | None, settings: Settings) -> None:
 
 
 class JobFilter:
-    """The filters of a job listing (and of a dataset of jobs), as query parameters."""
+    """The filters of a job listing (and of a dataset of jobs), as query parameters; ``filters``
+    is the service's :class:`~app.jobs.service.JobFilters` (the bearing made canonical)."""
 
     def __init__(self, tag: str | None = None,
-                 defect: str | None = Query(None, pattern="^(outer|inner|ball|none)$",
-                                            description="defect location, or none for healthy bearings"),
+                 defect: str | None = Query(None, pattern="^(outer|inner|ball|none|mixed)$",
+                                            description="where a simulation's defects are: outer, inner or ball "
+                                            "(every defect there), none (a healthy bearing), mixed (several "
+                                            "locations)"),
                  bearing: str | None = Query(None, max_length=50, description="catalog designation")):
         self.tag, self.defect, self.bearing = tag, defect, bearing
-
-    def apply(self, query):
-        # The scenario is stored as canonical JSON (compact, sorted keys), so fields match as text.
-        if self.defect == "none":
-            query = query.where(Job.args.contains('"defects":[]'))
-        elif self.defect:
-            query = query.where(Job.args.contains(f'"location":"{self.defect}"'))
-        if self.bearing:
+        designation = None
+        if bearing:
             try:
-                designation = lookup_bearing(self.bearing).designation
+                designation = lookup_bearing(bearing).designation
             except KeyError as exc:
                 raise Problem.field("bearing", exc.args[0], detail=exc.args[0]) from None
-            query = query.where(Job.args.contains(f'"designation":"{designation}"'))
-        if self.tag:
-            query = query.where(Job.tags.contains(json.dumps(self.tag), autoescape=True))
-        return query
+        self.filters = JobFilters(tag=tag, defect=defect, bearing=designation)  # type: ignore[arg-type]

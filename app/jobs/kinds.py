@@ -60,6 +60,8 @@ class JobKind:
     cacheable : an identical earlier result (same input hash, team and engine version) answers a
         new job at once
     retry : its :class:`RetryPolicy`
+    labels : the values of the indexed columns listings and datasets filter on (``bearing``,
+        ``defect``), from the arguments; None: the kind has none
     """
 
     name: str
@@ -68,6 +70,7 @@ class JobKind:
     serialize: Callable[[Any], str]
     cacheable: bool = False
     retry: RetryPolicy = field(default_factory=RetryPolicy)
+    labels: Callable[[Any], dict[str, str | None]] | None = None  # the jobs columns filters use
 
     def input_hash(self, document: str, content: bytes | None = None) -> str:
         """SHA-256 of the stored arguments and the uploaded content, if any."""
@@ -98,12 +101,21 @@ def kind_of(name: str) -> JobKind:
         raise KeyError(f"no job kind {name!r} (known: {', '.join(sorted(KINDS))})") from None
 
 
+def simulation_labels(scenario) -> dict[str, str | None]:
+    """A scenario's catalog bearing and the location of its defects: outer, inner or ball where
+    every defect is there, none without defects, mixed otherwise."""
+    locations = {d.location for d in scenario.defects}
+    defect = "none" if not locations else (locations.pop() if len(locations) == 1 else "mixed")
+    return {"bearing": scenario.bearing.designation, "defect": defect}
+
+
 def _register_builtin() -> None:
     from app.jobs.measured import AnalysisRequest, request_json
     from app.scenario.models import Scenario
 
     register(JobKind("simulation", Scenario, "app.jobs.handlers.simulation:run",
-                     serialize=lambda scenario: scenario.canonical_json(), cacheable=True))
+                     serialize=lambda scenario: scenario.canonical_json(), cacheable=True,
+                     labels=simulation_labels))
     register(JobKind("analysis", AnalysisRequest, "app.jobs.handlers.analysis:run", serialize=request_json))
 
 

@@ -83,7 +83,8 @@ def new(kind: str, args, *, content: bytes | None = None, priority: int = 0, tag
     submission, ``fair_rank`` its place in its owner's backlog (:func:`unfinished`)."""
     entry = kind_of(kind)
     document = entry.serialize(args)
-    return Job(id=uuid.uuid4().hex, kind=kind, status=JobStatus.QUEUED, priority=priority, args=document,
+    labels = entry.labels(args) if entry.labels else {}
+    return Job(id=uuid.uuid4().hex, kind=kind, **labels, status=JobStatus.QUEUED, priority=priority, args=document,
                input_hash=entry.input_hash(document, content), tags=json.dumps(list(tags)), owner_id=owner_id,
                team=team, fair_rank=fair_rank, idempotency_key=idempotency_key, request_hash=digest, attempts=0,
                max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=now or utcnow(),

@@ -51,6 +51,8 @@ class Job(Base):
         Index("ix_jobs_claim", "status", "priority", "fair_rank", "created_at"),
         Index("ix_jobs_team", "team", "created_at"),
         Index("ix_jobs_lease", "status", "lease_expires_at"),
+        Index("ix_jobs_bearing", "bearing", "created_at"),
+        Index("ix_jobs_defect", "defect", "created_at"),
     )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
@@ -75,6 +77,11 @@ class Job(Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     kind: Mapped[str] = mapped_column(String(16), default="simulation", server_default="simulation")
+    # What listings and datasets filter on, set at insert by the kind (``kinds.JobKind.labels``):
+    # a simulation's catalog bearing, and the location of its defects (outer, inner, ball, none,
+    # mixed); NULL where a kind has no such truth (an analysis of a measurement).
+    bearing: Mapped[str | None] = mapped_column(String(50), nullable=True)
+    defect: Mapped[str | None] = mapped_column(String(16), nullable=True)
     # A retried job is not claimed before this (None: at once).
     scheduled_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     # An analysis's ``input`` is the uploaded measurement.  The blobs (this, signals, artefact content) are deferred:

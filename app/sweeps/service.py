@@ -95,6 +95,16 @@ def members(factory: sessionmaker[Session], sweep_id: str, status: str | None = 
         return [(m, j) for m, j in session.execute(query).all()]
 
 
+def matching_simulations(factory: sessionmaker[Session], visible, filters, limit: int) -> list[Job]:
+    """The succeeded simulations that ``visible`` (the caller's team) and ``filters``
+    (:class:`app.jobs.service.JobFilters`) select, oldest first, at most ``limit + 1`` (one more
+    than the caller takes says there are too many)."""
+    query = filters.apply(select(Job).where(Job.status == JobStatus.SUCCEEDED, Job.kind == "simulation", visible)
+                          .order_by(Job.created_at, Job.id))
+    with factory() as session:
+        return list(session.scalars(query.limit(limit + 1)))
+
+
 def outcomes(factory: sessionmaker[Session], sweep_id: str) -> list:
     """Every member's outcome for the sweep report: values, the defect simulated, the analysis
     (one query: the summaries are small, the signals are not read)."""

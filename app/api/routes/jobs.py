@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import json
 
 from fastapi import APIRouter, Depends, Header, Query, Request, Response
@@ -23,7 +22,7 @@ from app.api.deps import (
 )
 from app.api.problems import Problem, checked, documented, validated
 from app.api.schemas import DeliveryView, JobPage, JobRequest, JobView
-from app.jobs import queue
+from app.jobs import queue, service
 from app.scenario.limits import ScenarioLimits, check_limits
 from app.scenario.models import Scenario
 from app.store import blobs
@@ -87,31 +86,15 @@ def get_job(job_id: str, factory: FactoryDep, caller: CallerDep) -> JobView:
     return JobView.of(_job(factory, job_id, caller))
 
 
-def _cursor(job: Job) -> str:
-    return base64.urlsafe_b64encode(f"{job.created_at.isoformat()}|{job.id}".encode()).decode()
-
-
 @router.get("", response_model=JobPage, summary="A page of jobs, newest first", responses=documented(422))
 def list_jobs(factory: FactoryDep, caller: CallerDep,
               status: str | None = Query(None, pattern="^(queued|running|succeeded|failed|cancelled)$"),
               filters: JobFilter = Depends(), limit: int = Query(50, ge=1, le=500), cursor: str | None = None) -> JobPage:
-    query = filters.apply(select(Job).where(caller.visible(Job)).order_by(Job.created_at.desc(), Job.id.desc()))
-    if status:
-        query = query.where(Job.status == status)
-    if cursor:
-        try:
-            created, last_id = base64.urlsafe_b64decode(cursor.encode()).decode().split("|")
-            from datetime import datetime
-
-            created_at = datetime.fromisoformat(created)
-        except (ValueError, UnicodeDecodeError):
-            raise Problem.field("cursor", "invalid", detail="cursor: not a cursor this API returned") from None
-        query = query.where((Job.created_at < created_at) | ((Job.created_at == created_at) & (Job.id < last_id)))
-    with factory() as session:
-        jobs = list(session.scalars(query.limit(limit + 1)))
-    more = len(jobs) > limit
-    jobs = jobs[:limit]
-    return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=_cursor(jobs[-1]) if more else None)
+    try:
+        jobs, next_cursor = service.page(factory, caller.visible(Job), filters.filters, status, limit, cursor)
+    except service.InvalidCursor as exc:
+        raise Problem.field("cursor", "invalid", detail=f"cursor: {exc}") from None
+    return JobPage(jobs=[JobView.of(j) for j in jobs], next_cursor=next_cursor)
 
 
 @router.post("/{job_id}/cancel", response_model=JobView, summary="Cancel a queued or running job (any of the team's)",

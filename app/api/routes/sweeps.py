@@ -10,7 +10,6 @@ from pathlib import Path
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
-from sqlalchemy import select
 from starlette.background import BackgroundTask
 
 from app.api.deps import (
@@ -169,11 +168,7 @@ def jobs_dataset(factory: FactoryDep, caller: CallerDep, settings: SettingsDep,
     from app.store.models import Job
 
     limit = settings.max_sweep_members
-    query = filters.apply(select(Job).where(Job.status == JobStatus.SUCCEEDED, Job.kind == "simulation",
-                                            caller.visible(Job))
-                          .order_by(Job.created_at, Job.id))
-    with factory() as session:
-        jobs = list(session.scalars(query.limit(limit + 1)))
+    jobs = service.matching_simulations(factory, caller.visible(Job), filters.filters, limit)
     if not jobs:
         raise Problem(409, "no succeeded job matches these filters")
     if len(jobs) > limit:
