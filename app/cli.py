@@ -196,9 +196,10 @@ def _bearing_of(args: argparse.Namespace):
 def cmd_analyze(args: argparse.Namespace) -> None:
     import numpy as np
 
-    from app.analysis import AnalysisError, AnalysisOptions, analyze
+    from app.analysis import AnalysisError, AnalysisOptions
     from app.analysis.analyze import Band
     from app.analysis.readers import ChannelError, read_signal
+    from app.analysis.recording import MissingSpeed, analyse_recording
 
     entry = _bearing_of(args)
     band: Band = "kurtogram"
@@ -212,20 +213,15 @@ def cmd_analyze(args: argparse.Namespace) -> None:
         raise CliError(f"{exc} (--channel)" if str(exc).endswith("name one as the channel") else str(exc)) from None
     except AnalysisError as exc:
         raise CliError(str(exc)) from None
-    speed_hz, omega, source = args.speed_hz, None, None
-    if speed_hz is None:
-        if signal.omega is not None:
-            omega, source = signal.omega, "the omega column"
-        elif signal.speed_hz is not None:
-            speed_hz, source = signal.speed_hz, f"the file's {signal.speed_source}"
-        else:
-            raise CliError(f"the shaft speed is needed: {Path(args.signal).name} holds none (no omega column, "
-                           f"no speed or rpm), give --speed-hz")
+    options = AnalysisOptions(band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"))
     try:
-        options = AnalysisOptions(band=band, prewhitening={"on": True, "off": False}.get(args.prewhiten, "auto"))
-        analysis = analyze(signal.x, signal.fs, entry.geometry, speed_hz=speed_hz, omega=omega, options=options)
+        recording = analyse_recording(signal, entry.geometry, speed_hz=args.speed_hz, options=options)
+    except MissingSpeed:
+        raise CliError(f"the shaft speed is needed: {Path(args.signal).name} holds none (no omega column, "
+                       f"no speed or rpm), give --speed-hz") from None
     except AnalysisError as exc:
         raise CliError(str(exc)) from None
+    analysis, source, omega = recording.analysis, recording.speed_source, recording.omega
     speed = f"{analysis.speed_hz:.3f} Hz" + (f" (from {source})" if source else "")
     if args.json:
         print(json.dumps({**analysis.summary(), "unit": args.unit}, indent=2))

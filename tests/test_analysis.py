@@ -239,3 +239,17 @@ def test_a_diagnosis_of_no_family_is_undetermined_not_healthy():
 
     d = diagnose([])
     assert d.label == "undetermined" and d.confidence == 0.0 and d.probabilities == {}
+
+
+def test_a_recording_takes_its_speed_from_the_caller_then_the_file():
+    from app.analysis.readers import Signal
+    from app.analysis.recording import MissingSpeed, shaft_speed
+
+    x = np.zeros(4)
+    omega = np.full(4, 20 * np.pi)
+    assert shaft_speed(Signal(x, 1e3, "a", omega=omega, speed_hz=9.0), 12.0) == (12.0, None, None)
+    speed, column, source = shaft_speed(Signal(x, 1e3, "a", omega=omega, speed_hz=9.0))
+    assert speed is None and column is omega and source == "the omega column"
+    assert shaft_speed(Signal(x, 1e3, "a", speed_hz=9.0, speed_source="X130RPM")) == (9.0, None, "the file's X130RPM")
+    with pytest.raises(MissingSpeed, match="the shaft speed is needed"):
+        shaft_speed(Signal(x, 1e3, "a"))

@@ -7,14 +7,11 @@ from __future__ import annotations
 import json
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from app.analysis.units import DEFAULT_UNIT, Unit, normalise_unit
-
-if TYPE_CHECKING:
-    import numpy as np
 
 FORMATS = ("csv", "tsv", "txt", "dat", "npz", "wav", "mat")
 GEOMETRY = ("n_balls", "ball_diameter", "pitch_diameter", "contact_angle_deg")
@@ -112,29 +109,18 @@ def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | N
     """(signal, analysis, bearing entry, where the speed came from or None); raises AnalysisError
     (bad file, too short, no speed) or KeyError (bearing).  ``checkpoint`` as for
     :func:`app.analysis.analyze`."""
-    from app.analysis import AnalysisOptions, analyze
+    from app.analysis import AnalysisOptions
     from app.analysis.analyze import Band
+    from app.analysis.recording import analyse_recording
 
     entry = request.bearing_entry()
     signal = read_upload(content, request, max_values)
     band: Band = None if request.full_band else ((request.band_low, request.band_high)
                                                 if request.band_low and request.band_high else "kurtogram")
-    speed_hz, omega, source = speed_of(request, signal)
-    analysis = analyze(signal.x, signal.fs, entry.geometry, speed_hz=speed_hz, omega=omega,
-                       options=AnalysisOptions(band=band, prewhitening=request.prewhiten), checkpoint=checkpoint)
-    return signal, analysis, entry, source
-
-
-def speed_of(request: AnalysisRequest, signal) -> tuple[float | None, np.ndarray | None, str | None]:
-    """(speed_hz, omega, source): the request's speed, else the file's omega column, else the speed
-    the file stores (CWRU's X<nnn>RPM, a struct's rate); all None where there is none."""
-    if request.speed_hz is not None:
-        return request.speed_hz, None, None
-    if signal.omega is not None:
-        return None, signal.omega, "the omega column"
-    if signal.speed_hz is not None:
-        return signal.speed_hz, None, f"the file's {signal.speed_source}"
-    return None, None, None
+    recording = analyse_recording(signal, entry.geometry, speed_hz=request.speed_hz,
+                                  options=AnalysisOptions(band=band, prewhitening=request.prewhiten),
+                                  checkpoint=checkpoint)
+    return signal, recording.analysis, entry, recording.speed_source
 
 
 def request_json(request: AnalysisRequest) -> str:
