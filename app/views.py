@@ -31,6 +31,8 @@ class JobView(BaseModel):
     cached_from: str | None = Field(description="the job whose stored result this one reuses (result cache)")
     sweep_id: str | None
     created_at: UtcDateTime
+    scheduled_at: UtcDateTime | None = Field(None, description="a queued job retried after a transient error "
+                                             "is not started before this (its last error says why)")
     started_at: UtcDateTime | None
     finished_at: UtcDateTime | None
     links: dict[str, str] = Field(description="self, deliveries; cancel while unfinished; result, signals, "
@@ -52,7 +54,8 @@ class JobView(BaseModel):
                    max_attempts=job.max_attempts, priority=job.priority, tags=json.loads(job.tags), error=job.error,
                    scenario_hash=job.input_hash, report=job.report, analysis=job.analysis,
                    cached_from=job.cached_from,
-                   sweep_id=job.sweep_id, created_at=job.created_at, started_at=job.started_at,
+                   sweep_id=job.sweep_id, created_at=job.created_at, scheduled_at=job.scheduled_at,
+                   started_at=job.started_at,
                    finished_at=job.finished_at, links=links)
 
 

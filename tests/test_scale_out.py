@@ -65,11 +65,19 @@ def test_three_worker_hosts_share_sixty_jobs_and_survive_one_killed_midway(tmp_p
                             Job.status == "running", Job.worker_id.like("host-b:%")))
                     return done >= 20 and running_b == 1
 
-                wait_until(host_b_busy_after_a_third, 300, "host-b to run a job after 20 jobs succeeded")
+                # The host is frozen before its running job is read, so that the job cannot finish between
+                # the read and the kill (one did, as the check passed); if it ended just before the freeze,
+                # the host runs on and takes its next job.
+                while True:
+                    wait_until(host_b_busy_after_a_third, 300, "host-b to run a job after 20 jobs succeeded")
+                    os.killpg(hosts["host-b"].pid, signal.SIGSTOP)
+                    with factory() as session:
+                        killed = session.scalar(select(Job.id).where(Job.status == "running",
+                                                                     Job.worker_id.like("host-b:%")))
+                    if killed is not None:
+                        break
+                    os.killpg(hosts["host-b"].pid, signal.SIGCONT)
                 os.killpg(hosts["host-b"].pid, signal.SIGKILL)  # the whole host: supervisor and worker
-                with factory() as session:
-                    killed = session.scalar(select(Job.id).where(Job.status == "running",
-                                                                 Job.worker_id.like("host-b:%")))
                 hosts["host-b"].wait(timeout=10)
                 wait_until(lambda: statuses(c, ids)["succeeded"] == 60, 300, "all 60 jobs to succeed")
 

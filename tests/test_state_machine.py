@@ -98,6 +98,10 @@ def test_a_transient_error_is_retried_after_the_back_off_and_counts_as_an_attemp
     assert "Transient: the network went away" in job.error
     assert job.scheduled_at - utcnow() > timedelta(seconds=20)  # 30 s back-off
     assert queue.claim(factory, "w2", 30) is None  # not before its time
+    from app.views import JobView
+
+    view = JobView.of(job)
+    assert view.status == "queued" and view.scheduled_at is not None and view.scheduled_at.tzinfo is not None
 
 
 def test_a_transient_error_on_the_last_attempt_fails_the_job(factory):
