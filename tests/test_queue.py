@@ -360,7 +360,8 @@ def test_a_job_is_labelled_at_insert_and_stored_jobs_by_the_migration(database_u
                                     "CURRENT_TIMESTAMP, 'simulation', true, 0)"), {"id": job_id, "args": json.dumps(args)})
     engine.dispose()
     upgrade(database_url)
-    factory = session_factory(make_engine(database_url))
+    engine = make_engine(database_url)
+    factory = session_factory(engine)
     with factory() as session:
         for job_id, (_, labels) in stored.items():
             job = session.get(Job, job_id)
@@ -369,3 +370,4 @@ def test_a_job_is_labelled_at_insert_and_stored_jobs_by_the_migration(database_u
                           "bearing": {"designation": "6205"}, "simulation": {"duration": 0.01}})
     job, _ = queue.insert(factory, "simulation", both)
     assert (job.bearing, job.defect) == ("6205", "outer")
+    engine.dispose()

@@ -167,3 +167,8 @@ def test_an_insert_wakes_a_waiting_postgresql_worker(factory, database_url, monk
     queue.insert(factory, "test", Behaviour(does="succeed"))
     assert done.wait(60), "the insert's NOTIFY did not wake the worker"
     waiter.close()
+
+
+def test_a_kind_takes_only_its_own_arguments_model():
+    with pytest.raises(TypeError, match="arguments are a Behaviour, not a dict"):
+        queue.new("test", {"does": "succeed"})

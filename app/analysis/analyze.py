@@ -84,10 +84,6 @@ class AnalysisOptions:
     sensor_noise: float | None = None
     calibration: Calibration = CALIBRATION
 
-    def but(self, **changes) -> AnalysisOptions:
-        """These options with ``changes`` (``dataclasses.replace``)."""
-        return replace(self, **changes)
-
 
 DEFAULT_OPTIONS = AnalysisOptions()
 
@@ -208,7 +204,7 @@ def analyze(x: np.ndarray, fs: float, bearing: BearingGeometry, *, speed_hz: flo
     fs : float
         Sample rate, Hz.
     bearing : BearingGeometry
-        The bearing's geometry (``BearingGeometry.of(lookup_bearing("6205"))`` for a catalog one).
+        The bearing's geometry (``lookup_bearing("6205").geometry`` for a catalog one).
     speed_hz : float, optional
         Constant shaft speed, Hz; or
     omega : (n,) array_like, optional
@@ -330,6 +326,6 @@ def analyze_result(result, channel: str = "acc_sensor", options: AnalysisOptions
     the engine's noise-free signal."""
     omega = result.channels.get("omega")
     speed_hz = None if omega is not None else result.scenario["operation"]["speed_hz"]
-    options = options or DEFAULT_OPTIONS.but(sensor_noise=SIMULATED_SENSOR_NOISE)
+    options = options or replace(DEFAULT_OPTIONS, sensor_noise=SIMULATED_SENSOR_NOISE)
     return analyze(result.channels[channel], result.sample_rate, BearingGeometry.of(result.scenario["bearing"]),
                    speed_hz=speed_hz, omega=omega, options=options, checkpoint=checkpoint)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -103,10 +105,9 @@ class BearingGeometry:
                                  self.contact_angle_deg)
 
     @classmethod
-    def of(cls, source) -> BearingGeometry:
-        """The geometry of a mapping with the four keys (a scenario's ``bearing``) or of an object
-        with the four attributes (a catalog entry)."""
-        values = source if isinstance(source, dict) else vars(source)
+    def of(cls, values: Mapping[str, Any]) -> BearingGeometry:
+        """The geometry in a mapping with the four keys: a scenario's ``bearing`` (a catalog entry
+        gives its own as ``.geometry``)."""
         return cls(int(values["n_balls"]), float(values["ball_diameter"]), float(values["pitch_diameter"]),
                    float(values.get("contact_angle_deg") or 0.0))
 

@@ -76,17 +76,19 @@ def request_hash(document: str, priority: int, tags: list[str], report: bool = T
 def new(kind: str, args, *, content: bytes | None = None, priority: int = 0, tags: Sequence[str] = (),
         owner_id: str | None = None, team: str | None = None, fair_rank: int = 0,
         max_attempts: int = DEFAULT_MAX_ATTEMPTS, report: bool = True, analysis: bool = True,
-        idempotency_key: str | None = None, digest: str | None = None, sweep_id: str | None = None,
+        idempotency_key: str | None = None, sweep_id: str | None = None,
         now: datetime | None = None) -> Job:
     """A queued job of ``kind`` (a :mod:`app.jobs.kinds` name) with validated ``args``, not yet
-    added to a session.  ``content`` is an upload, ``digest`` the request hash of an idempotent
-    submission, ``fair_rank`` its place in its owner's backlog (:func:`unfinished`)."""
+    added to a session.  ``content`` is an upload, ``fair_rank`` its place in its owner's backlog
+    (:func:`unfinished`); :func:`insert` sets the request hash of an idempotent submission."""
     entry = kind_of(kind)
+    if not isinstance(args, entry.args):
+        raise TypeError(f"a {kind} job's arguments are a {entry.args.__name__}, not a {type(args).__name__}")
     document = entry.serialize(args)
     labels = entry.labels(args) if entry.labels else {}
     return Job(id=uuid.uuid4().hex, kind=kind, **labels, status=JobStatus.QUEUED, priority=priority, args=document,
                input_hash=entry.input_hash(document, content), tags=json.dumps(list(tags)), owner_id=owner_id,
-               team=team, fair_rank=fair_rank, idempotency_key=idempotency_key, request_hash=digest, attempts=0,
+               team=team, fair_rank=fair_rank, idempotency_key=idempotency_key, attempts=0,
                max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=now or utcnow(),
                report=report, analysis=analysis, sweep_id=sweep_id, input=content)
 
@@ -135,24 +137,25 @@ def insert(factory: sessionmaker[Session], kind: str, args, *, content: bytes | 
     :class:`IdempotencyConflict` if it differs.  With ``reuse`` (and a cacheable kind) an
     identical earlier result is reused (``cached_from``)."""
     tags = list(tags)
-    digest = request_hash(kind_of(kind).serialize(args), priority, tags, report, callback_url, content)
+    # Built first (no database): the request hash is of the arguments it stores.
+    job = new(kind, args, content=content, priority=priority, tags=tags, owner_id=owner_id, team=team,
+              max_attempts=max_attempts, report=report, idempotency_key=idempotency_key)
+    digest = job.request_hash = request_hash(job.args, priority, tags, report, callback_url, content)
 
     def existing(session) -> Job | None:
         if idempotency_key is None:
             return None
-        job = session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
-        if job is not None and job.request_hash != digest:
+        found = session.scalar(select(Job).where(Job.owner_id == owner_id, Job.idempotency_key == idempotency_key))
+        if found is not None and found.request_hash != digest:
             raise IdempotencyConflict(f"Idempotency-Key {idempotency_key!r} was used with another request")
-        return job
+        return found
 
     try:
         with transaction(factory) as session:
-            job = existing(session)
-            if job is not None:
-                return job, False
-            job = new(kind, args, content=content, priority=priority, tags=tags, owner_id=owner_id, team=team,
-                      fair_rank=unfinished(session, owner_id), max_attempts=max_attempts, report=report,
-                      idempotency_key=idempotency_key, digest=digest)
+            earlier = existing(session)
+            if earlier is not None:
+                return earlier, False
+            job.fair_rank = unfinished(session, owner_id)
             add_jobs(session, [job], reuse)
             add_callback(session, "job", job.id, callback_url)
             notify(session)
@@ -160,10 +163,10 @@ def insert(factory: sessionmaker[Session], kind: str, args, *, content: bytes | 
     except IntegrityError:
         # Another request with the same key won the race: it is the job.
         with transaction(factory) as session:
-            job = existing(session)
-        if job is None:
+            earlier = existing(session)
+        if earlier is None:
             raise
-        return job, False
+        return earlier, False
 
 
 def find_idempotent(factory: sessionmaker[Session], owner_id: str | None, idempotency_key: str) -> Job | None:
