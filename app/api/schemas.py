@@ -6,6 +6,7 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StringConstraints
 
+from app.store.status import CallbackStatus
 from app.views import JobView, SweepView, UtcDateTime
 from app.webhooks import CallbackUrl
 
@@ -54,6 +55,8 @@ class DeliveryView(BaseModel):
 
     id: str = Field(description="the webhook-id header of every attempt")
     url: str
+    status: CallbackStatus = Field(description="pending (its subject has not finished, or a retry is due later), "
+                                   "sending, delivered or gave_up")
     attempts: int
     delivered_at: UtcDateTime | None = Field(description="when a receiver answered 2xx")
     next_attempt_at: UtcDateTime | None = Field(description="the next retry, if it is not delivered yet")
@@ -62,6 +65,7 @@ class DeliveryView(BaseModel):
 
     @classmethod
     def of(cls, callback) -> DeliveryView:
-        return cls(id=callback.id, url=callback.url, attempts=callback.attempts, delivered_at=callback.delivered_at,
+        return cls(id=callback.id, url=callback.url, status=callback.status, attempts=callback.attempts,
+                   delivered_at=callback.delivered_at,
                    next_attempt_at=callback.next_attempt_at, gave_up_at=callback.gave_up_at,
                    last_error=callback.last_error)

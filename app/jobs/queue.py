@@ -30,7 +30,8 @@ from app.jobs.output import ArtefactData
 from app.store import blobs
 from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Callback, Job, Result
-from app.store.status import DEFAULT_MAX_ATTEMPTS, UNFINISHED, JobStatus, check_transition
+from app.store.status import DEFAULT_MAX_ATTEMPTS, JOBS, UNFINISHED, JobStatus
+from app.store.transitions import transition as guarded
 
 WAKE_CHANNEL = "bench_jobs"  # PostgreSQL's NOTIFY channel of a newly claimable job
 
@@ -44,17 +45,10 @@ class NotFound(LookupError):
 
 
 def transition(session: Session, source: JobStatus, target: JobStatus, *where, **values) -> list[str]:
-    """The one guarded state change: jobs in ``source`` that match ``where`` move to ``target``
-    with ``values``, in one conditional UPDATE; returns the ids that moved.
-
-    Raises :class:`IllegalTransition` for a change the state table (``store.status.TRANSITIONS``)
-    does not allow.  A job that left ``source`` meanwhile (claimed, finished, rescued) is never
-    overwritten: the condition on the status is part of the UPDATE (River's
-    ``JobSetStateIfRunning``).
-    """
-    check_transition(source, target)
-    return list(session.scalars(update(Job).where(Job.status == source, *where)
-                                .values(status=target, **values).returning(Job.id)))
+    """The guarded state change of jobs (:func:`app.store.transitions.transition` on the jobs
+    table): jobs in ``source`` that match ``where`` move to ``target``; returns the ids that moved.
+    Raises :class:`IllegalTransition` for a change ``store.status.TRANSITIONS`` does not allow."""
+    return guarded(session, Job, JOBS, source, target, *where, **values)
 
 
 def held_by(job_id: str, worker_id: str):

@@ -21,7 +21,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-from app.store.status import DEFAULT_MAX_ATTEMPTS, JobStatus
+from app.store.status import DEFAULT_MAX_ATTEMPTS, CallbackStatus, JobStatus
 
 
 class Base(DeclarativeBase):
@@ -180,19 +180,22 @@ class SweepMember(Base):
 
 class Callback(Base):
     """A completion webhook of a job or a sweep: due once its subject has finished, delivered at
-    most until it succeeds or runs out of attempts (an outbox: written with the subject, sent later)."""
+    most until it succeeds or runs out of attempts (an outbox: written with the subject, sent later).
+    Its status moves as ``store.status.DELIVERIES`` allows."""
 
     __tablename__ = "callbacks"
-    __table_args__ = (Index("ix_callbacks_pending", "delivered_at", "next_attempt_at"),)
+    __table_args__ = (Index("ix_callbacks_due", "status", "next_attempt_at"),)
 
     id: Mapped[str] = mapped_column(String(40), primary_key=True)  # the webhook-id: msg_<hex>
     kind: Mapped[str] = mapped_column(String(8))  # job or sweep
     subject_id: Mapped[str] = mapped_column(String(32), index=True)
     url: Mapped[str] = mapped_column(String(2000))
     created_at: Mapped[datetime] = mapped_column(DateTime())
+    status: Mapped[str] = mapped_column(String(16), default=CallbackStatus.PENDING)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     next_attempt_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
-    lease_until: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)  # a sender holds it
+    sender_id: Mapped[str | None] = mapped_column(String(64), nullable=True)  # who holds it while sending
+    lease_until: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)  # ... until then
     delivered_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     gave_up_at: Mapped[datetime | None] = mapped_column(DateTime(), nullable=True)
     last_error: Mapped[str | None] = mapped_column(Text, nullable=True)

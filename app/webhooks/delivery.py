@@ -1,10 +1,14 @@
 """Sending completion webhooks: a loop in every worker supervisor, never in a worker.
 
 A callback is due once its job has finished (succeeded, failed or cancelled) or every member of its
-sweep has. A sender takes a lease on it (so two hosts never send the same one at once), POSTs
+sweep has.  It moves as ``store.status.DELIVERIES`` allows, through the guarded primitive the
+jobs use (:func:`app.store.transitions.transition`): a sender claims it (pending -> sending, with a
+lease in the sender's name, so two hosts never send the same one at once), POSTs
 ``{"type": "job.finished" | "sweep.finished", "timestamp": ..., "data": <the job or sweep view>}``
-signed per Standard Webhooks, and records the outcome: delivered on a 2xx, else retried after
-``retry_seconds * 2**attempts`` (at most an hour) until MAX_ATTEMPTS.  Each delivery connects only to
+signed per Standard Webhooks, and records the outcome if it still holds the lease: delivered on a
+2xx, else pending again until ``retry_seconds * 2**attempts`` later (at most an hour), gave_up
+after MAX_ATTEMPTS.  A callback whose sender died holding it is pending again once the lease
+expires.  Each delivery connects only to
 the public address it checked (:mod:`app.webhooks.addresses`), ends within DEADLINE_SECONDS, and
 reads a few bytes of the answer; deliveries run in parallel, one at a time per destination.  The webhook-id is fixed per
 callback, so a receiver can drop the rare duplicate (a sender that died after the POST).
@@ -15,17 +19,19 @@ from __future__ import annotations
 import json
 import logging
 import time
+import uuid
 from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import timedelta
 from urllib.parse import urlsplit
 
 import httpx
-from sqlalchemy import and_, exists, not_, or_, select, update
+from sqlalchemy import and_, exists, not_, or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.store.db import DATABASE_UNAVAILABLE, make_engine, session_factory, transaction, utcnow
 from app.store.models import Callback, Job
-from app.store.status import FINISHED, UNFINISHED
+from app.store.status import DELIVERIES, FINISHED, UNFINISHED, CallbackStatus
+from app.store.transitions import transition
 from app.sweeps import service
 from app.views import JobView, SweepView
 from app.webhooks.addresses import CheckedTransport
@@ -40,18 +46,28 @@ PARALLEL = 8  # deliveries at once, each to another destination
 
 
 def _due(now):
+    """Pending, its retry time reached, and its subject finished."""
     job_done = exists().where(Job.id == Callback.subject_id, Job.status.in_(FINISHED))
     sweep_unfinished = exists().where(Job.sweep_id == Callback.subject_id, Job.status.in_(UNFINISHED))
-    return and_(Callback.delivered_at.is_(None), Callback.gave_up_at.is_(None),
+    return and_(Callback.status == CallbackStatus.PENDING,
                 or_(Callback.next_attempt_at.is_(None), Callback.next_attempt_at <= now),
-                or_(Callback.lease_until.is_(None), Callback.lease_until < now),
                 or_(and_(Callback.kind == "job", job_done), and_(Callback.kind == "sweep", not_(sweep_unfinished))))
 
 
-def _claim(factory, callback_id: str, now) -> bool:
+def _move(factory, source: CallbackStatus, target: CallbackStatus, *where, **values) -> list[str]:
     with transaction(factory) as session:
-        return session.scalar(update(Callback).where(Callback.id == callback_id, _due(now))
-                              .values(lease_until=now + LEASE).returning(Callback.id)) is not None
+        return transition(session, Callback, DELIVERIES, source, target, *where, **values)
+
+
+def _claim(factory, callback_id: str, sender_id: str, now) -> bool:
+    return bool(_move(factory, CallbackStatus.PENDING, CallbackStatus.SENDING, Callback.id == callback_id, _due(now),
+                      sender_id=sender_id, lease_until=now + LEASE))
+
+
+def rescue_expired(factory: sessionmaker[Session], now) -> int:
+    """Callbacks whose sender died while sending them are pending again (their lease expired)."""
+    return len(_move(factory, CallbackStatus.SENDING, CallbackStatus.PENDING, Callback.lease_until < now,
+                     sender_id=None, lease_until=None))
 
 
 def _payload(factory, callback: Callback) -> dict:
@@ -76,10 +92,11 @@ def destination(url: str) -> str:
     return f"{parts.scheme}://{parts.hostname}:{parts.port or ''}"
 
 
-def deliver(factory: sessionmaker[Session], callback: Callback, secret: str, retry_seconds: float,
+def deliver(factory: sessionmaker[Session], callback: Callback, sender_id: str, secret: str, retry_seconds: float,
             allow_private: bool = False) -> bool:
-    """POST one claimed callback within DEADLINE_SECONDS, reading at most MAX_ANSWER_BYTES of the
-    answer, and record the outcome; True if delivered."""
+    """POST one callback that ``sender_id`` claimed within DEADLINE_SECONDS, reading at most
+    MAX_ANSWER_BYTES of the answer, and record the outcome unless the lease was lost meanwhile;
+    True if delivered."""
     body = json.dumps(_payload(factory, callback)).encode()
     timestamp = int(time.time())
     headers = {"content-type": "application/json", "webhook-id": callback.id,
@@ -98,16 +115,18 @@ def deliver(factory: sessionmaker[Session], callback: Callback, secret: str, ret
         error = f"{exc.__class__.__name__}: {exc}"[:500]
     attempts = callback.attempts + 1
     finished = utcnow()
-    values: dict[str, object] = {"attempts": attempts, "lease_until": None, "last_error": error}
+    values: dict[str, object] = {"attempts": attempts, "sender_id": None, "lease_until": None, "last_error": error}
     if error is None:
-        values["delivered_at"] = finished
+        target, values["delivered_at"] = CallbackStatus.DELIVERED, finished
     elif attempts >= MAX_ATTEMPTS:
-        values["gave_up_at"] = finished
+        target, values["gave_up_at"] = CallbackStatus.GAVE_UP, finished
     else:
+        target = CallbackStatus.PENDING
         values["next_attempt_at"] = finished + timedelta(seconds=min(retry_seconds * 2 ** (attempts - 1), 3600))
-    with transaction(factory) as session:
-        session.execute(update(Callback).where(Callback.id == callback.id).values(**values))
-    log.info("webhook %s to %s: %s", callback.id, callback.url, error or "delivered",
+    held = (Callback.id == callback.id) & (Callback.sender_id == sender_id)
+    recorded = bool(_move(factory, CallbackStatus.SENDING, target, held, **values))
+    log.info("webhook %s to %s: %s%s", callback.id, callback.url, error or "delivered",
+             "" if recorded else " (not recorded: the lease was lost meanwhile)",
              extra={"callback_id": callback.id, "subject_id": callback.subject_id, "attempts": attempts})
     return error is None
 
@@ -118,20 +137,26 @@ def sender_loop(database_url: str, secret: str, retry_seconds: float, stopping, 
     destination, so that a slow receiver holds up its own callbacks only.  Database outages are
     waited out."""
     factory = session_factory(make_engine(database_url))
+    sender_id = f"sender-{uuid.uuid4().hex[:12]}"
     busy: dict[str, Future] = {}
     with ThreadPoolExecutor(PARALLEL, thread_name_prefix="webhook") as pool:
         while not stopping():
             busy = {d: f for d, f in busy.items() if not f.done()}
             try:
                 now = utcnow()
-                with factory() as session:
+                with factory() as session:  # reads: an idle sender writes nothing
+                    expired = session.scalar(select(Callback.id).where(Callback.status == CallbackStatus.SENDING,
+                                                                       Callback.lease_until < now).limit(1))
                     due = list(session.scalars(select(Callback).where(_due(now)).order_by(Callback.created_at)
                                                .limit(100)))
+                if expired is not None:
+                    rescue_expired(factory, now)  # found again on the next pass
                 for callback in due:
                     where = destination(callback.url)
-                    if where in busy or len(busy) >= PARALLEL or not _claim(factory, callback.id, now):
+                    if where in busy or len(busy) >= PARALLEL or not _claim(factory, callback.id, sender_id, now):
                         continue  # its destination is busy, every sender is, or another host took it
-                    busy[where] = pool.submit(deliver, factory, callback, secret, retry_seconds, allow_private)
+                    busy[where] = pool.submit(deliver, factory, callback, sender_id, secret, retry_seconds,
+                                              allow_private)
             except DATABASE_UNAVAILABLE as exc:
                 log.warning("webhooks: database unavailable (%s)", str(exc).splitlines()[0][:200])
             time.sleep(interval)
