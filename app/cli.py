@@ -242,6 +242,76 @@ def cmd_analyze(args: argparse.Namespace) -> None:
     _write_report(report, args)
 
 
+def _defects_arguments(given: list[str] | None, count: int) -> list[list[dict]]:
+    """``--defect`` once for every recording, or once per recording: JSON (an object, a list of
+    them) or ``none``."""
+    if not given:
+        raise CliError("--defect is needed: the condition of the recording (a defect as JSON, or none)")
+    if len(given) not in (1, count):
+        raise CliError(f"--defect given {len(given)} times for {count} recordings: once, or once per recording")
+    parsed: list[list[dict]] = []
+    for text in given:
+        if text.strip().lower() == "none":
+            parsed.append([])
+            continue
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise CliError(f"--defect {text!r} is not JSON ({exc.msg}) nor none") from None
+        value = value if isinstance(value, list) else [value]
+        if not all(isinstance(d, dict) for d in value):
+            raise CliError("--defect: a defect is a JSON object, e.g. {\"location\": \"outer\", \"width\": 0.000178}")
+        parsed.append(value)
+    return parsed * count if len(parsed) == 1 else parsed
+
+
+def cmd_calibrate(args: argparse.Namespace) -> None:
+    from tqdm import tqdm
+
+    from app.twin.calibrate import calibrate
+    from app.twin.conditions import CalibrationError
+    from app.twin.manifest import read_manifest, read_recording
+
+    if bool(args.recordings) == bool(args.manifest):
+        raise CliError("give the recordings (with --defect) or --manifest, one of the two")
+    if args.no_check and args.report:
+        raise CliError("--report shows the check: not with --no-check")
+    out = Path(args.output)
+    _writable(args.output)
+    _writable(args.report)
+    try:
+        if args.manifest:
+            recordings, designation = read_manifest(args.manifest)
+            designation = args.bearing or designation
+        else:
+            defects = _defects_arguments(args.defect, len(args.recordings))
+            recordings = [read_recording(Path(path), channel=args.channel, fs=args.sample_rate, speed_hz=args.speed_hz,
+                                         unit=args.unit, defects=d, name=Path(path).name)
+                          for path, d in zip(args.recordings, defects)]
+            designation = args.bearing
+        if not designation:
+            raise CliError("--bearing is needed (the manifest's entries name no common bearing)")
+        bar = tqdm(total=100, unit="%", desc="calibrate", disable=args.quiet, file=sys.stderr,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
+        try:
+            result = calibrate(recordings, {"designation": designation}, n_modes=args.modes, check=not args.no_check,
+                               progress=lambda fraction: bar.update(round(100 * fraction) - bar.n))
+        finally:
+            bar.close()
+    except CalibrationError as exc:
+        raise CliError(str(exc)) from None
+    _write_atomically(out, lambda tmp: Path(tmp).write_text(json.dumps(result.scenario, indent=2) + "\n"))
+    if args.report:
+        from app.reports.calibration import write_calibration_report
+
+        _write_atomically(Path(args.report), lambda tmp: write_calibration_report(result, tmp))
+    if args.json:
+        print(json.dumps(result.summary(), indent=2))
+        return
+    print(result.table())
+    print(f"wrote {out}", file=sys.stderr)
+
+
 def cmd_frequencies(args: argparse.Namespace) -> None:
     from app.engine import fault_frequencies
     from app.scenario import lookup_bearing
@@ -587,6 +657,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", help="write the report's figures as PNG files into this folder")
     p.add_argument("--json", action="store_true", help="print the analysis summary as JSON (with its unit)")
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("calibrate", help="fit a twin of a real rig to recordings of known condition",
+                       description="Fit the bench's measurement chain (path modes, shaft harmonics, background "
+                                   "noise) and the shaft's damping to recordings of one rig, each of a known "
+                                   "condition, and write the twin as a scenario (docs/model.md, the twin).")
+    p.add_argument("recordings", nargs="*", help="recording files (any format bench analyze reads)")
+    p.add_argument("--manifest", help="a JSON manifest of recordings with their conditions instead (docs/model.md)")
+    p.add_argument("--bearing", help="catalog designation, e.g. 6205 (default: the manifest's)")
+    p.add_argument("--defect", action="append", help="the condition: a defect as JSON (or a list), or none; once "
+                                                      "for all the recordings or once per recording")
+    p.add_argument("--speed-hz", type=_positive(float), help="shaft speed, Hz (default: the file's)")
+    p.add_argument("--sample-rate", type=_positive(float), help="sample rate, Hz (default: the file's)")
+    p.add_argument("--channel", help="channel to fit (as bench analyze's --channel)")
+    p.add_argument("--unit", type=_unit, choices=("g", "m/s^2"), default="m/s^2",
+                   help="unit of the recordings (default m/s^2)")
+    p.add_argument("--modes", type=_positive(int), default=6, help="path modes to fit (default 6, at most 8)")
+    p.add_argument("-o", "--output", required=True, help="the twin scenario, JSON")
+    p.add_argument("--report", help="also write the fit's report as this PDF")
+    p.add_argument("--json", action="store_true", help="print the fit as JSON")
+    p.add_argument("--no-check", action="store_true", help="the fit only: do not simulate the twin for each "
+                                                           "recording to compare (no --report then)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("frequencies", help="characteristic defect frequencies of a bearing")
     p.add_argument("--bearing", default="paper", help="catalog designation (default: paper)")

@@ -15,6 +15,7 @@ carries an ``Idempotency-Key``, so that its retry after a lost answer returns th
 
 from __future__ import annotations
 
+import json
 import time
 import uuid
 from collections.abc import Callable, Sequence
@@ -117,11 +118,32 @@ class BenchClient:
         ...  Returns its Job."""
         path = Path(path)
         fmt = format or path.suffix.lower().lstrip(".")
-        media = {"csv": "text/csv", "tsv": "text/tab-separated-values", "wav": "audio/wav",
-                 "mat": "application/x-matlab-data"}.get(fmt, "application/octet-stream")
         query = {"format": fmt, **({"bearing": bearing} if bearing is not None else {}), **parameters}
         return Job(self, self.request("POST", "/v1/analyses", params=query, content=path.read_bytes(),
-                                      headers={"content-type": media}).json())
+                                      headers={"content-type": _media(fmt)}).json())
+
+    def calibrate(self, path: str | Path, *, bearing: str, defect: dict | list | None,
+                  format: str | None = None, **parameters) -> Job:
+        """Queue the fit of a twin to a recording of a known condition (``defect``: a scenario
+        defect, a list of them, or None for a healthy bearing); ``parameters`` as the query of
+        ``POST /v1/calibrations``: speed_hz, sample_rate, channel, unit, modes, ...  Returns its
+        Job; once it has succeeded, :meth:`twin` is the fitted scenario."""
+        path = Path(path)
+        fmt = format or path.suffix.lower().lstrip(".")
+        query = {"format": fmt, "bearing": bearing, "defect": "none" if defect is None else json.dumps(defect),
+                 **parameters}
+        return Job(self, self.request("POST", "/v1/calibrations", params=query, content=path.read_bytes(),
+                                      headers={"content-type": _media(fmt)}).json())
+
+    def twin(self, job_id: str) -> dict:
+        """The twin scenario a succeeded calibration job fitted."""
+        return self.request("GET", f"/v1/calibrations/{job_id}/twin.json").json()
+
+
+def _media(fmt: str) -> str:
+    """The content type an upload of ``fmt`` is sent as."""
+    return {"csv": "text/csv", "tsv": "text/tab-separated-values", "wav": "audio/wav",
+            "mat": "application/x-matlab-data"}.get(fmt, "application/octet-stream")
 
 
 class _Resource:

@@ -52,6 +52,7 @@ from app.engine.model import (
 from app.engine.rk4 import integrate_chunk
 from app.engine.splitting import exponential_operators, linear_part
 from app.engine.stepping import BearingModes, StepPlan, plan_steps, rk4_stable_step
+from app.engine.transmission import measured
 from app.engine.version import ENGINE_VERSION  # bumped whenever a change alters simulated numbers
 from app.scenario.channels import BENCH_CHANNELS, describe_channel, per_ball_channel
 from app.scenario.models import Scenario, load_scenario
@@ -357,8 +358,10 @@ def _integrate(plan: _Plan, record: _Record, y: np.ndarray, kernel: Callable, ar
             raise SimulationCancelled(f"cancelled at t = {step * h:.6f} s")
 
 
-def _channels(plan: _Plan, record: _Record, noise_rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """The output channels by name, ``time`` first, with the scenario's measurement noise."""
+def _channels(plan: _Plan, record: _Record, noise_rng: np.random.Generator,
+              chain_rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The output channels by name, ``time`` first, with the scenario's measurement chain (a
+    twin's ``transmission``, on ``acc_sensor``) and measurement noise."""
     steps = plan.steps
     channels = {"time": (steps.first + steps.factor * np.arange(steps.n_out)) * steps.h}
     outputs: list[np.ndarray] = [np.empty(0)] * len(record.names)
@@ -367,8 +370,11 @@ def _channels(plan: _Plan, record: _Record, noise_rng: np.random.Generator) -> d
     if record.differenced is not None:
         for k, signal in zip(record.curved, record.differenced.out):
             outputs[k] = signal
-    noise = plan.scenario.noise
+    noise, chain = plan.scenario.noise, plan.scenario.transmission
     for name, signal in zip(record.names, outputs):
+        if chain is not None and name == "acc_sensor":
+            signal = measured(signal, channels["time"], plan.scenario.simulation.sample_rate,
+                              plan.scenario.operation.speed_hz, chain, chain_rng)
         if noise.snr_db is not None and name in noise.channels:
             signal = add_noise(signal, noise.snr_db, noise_rng)
         channels[name] = signal
@@ -401,13 +407,15 @@ def simulate(scenario: Scenario | dict | str, progress: ProgressCallback | None 
     plan = _plan(scenario)
     record = _record(plan)
     total_steps = record.last_needed_index + 1
-    slip_rng, noise_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(scenario.simulation.seed).spawn(2))
+    # A third stream for the twin's chain: the first two (and so every scenario without one) are unchanged.
+    slip_rng, noise_rng, chain_rng = (np.random.default_rng(s)
+                                      for s in np.random.SeedSequence(scenario.simulation.seed).spawn(3))
     y, slip = _initial_state(plan, total_steps, slip_rng)
     kernel, arguments, buffer = _kernel_call(plan, record, slip, y.size)
     _integrate(plan, record, y, kernel, arguments, buffer, total_steps, progress)
     model, steps = plan.model, plan.steps
     return SimulationResult(
-        channels=_channels(plan, record, noise_rng),
+        channels=_channels(plan, record, noise_rng, chain_rng),
         sample_rate=scenario.simulation.sample_rate,
         engine_version=ENGINE_VERSION,
         scenario_hash=scenario.content_hash(),

@@ -110,6 +110,8 @@ def simulation_labels(scenario) -> dict[str, str | None]:
 
 
 def _register_builtin() -> None:
+    from app.jobs.calibration import CalibrationRequest
+    from app.jobs.calibration import request_json as calibration_json
     from app.jobs.measured import AnalysisRequest, request_json
     from app.scenario.models import Scenario
 
@@ -117,6 +119,8 @@ def _register_builtin() -> None:
                      serialize=lambda scenario: scenario.canonical_json(), cacheable=True,
                      labels=simulation_labels))
     register(JobKind("analysis", AnalysisRequest, "app.jobs.handlers.analysis:run", serialize=request_json))
+    register(JobKind("calibration", CalibrationRequest, "app.jobs.handlers.calibration:run",
+                     serialize=calibration_json))
 
 
 _register_builtin()

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pydantic import ValidationError
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 # Pydantic puts the tag of a discriminated union into the location (defects.0.outer.width);
 # the user wrote no such key, so it is dropped.
@@ -47,3 +48,12 @@ def field_errors(error: ValidationError) -> list[FieldError]:
 def one_line(error: ValidationError) -> str:
     """All errors on one line: ``field: reason; field: reason``."""
     return "; ".join(f"{e.field}: {e.message}" for e in field_errors(error))
+
+
+def invalid(model: str, errors: list[tuple[tuple, Any, str]]) -> ValidationError:
+    """A ValidationError whose entries point at fields: ``(location, input, message)``."""
+    details = [
+        InitErrorDetails(type=PydanticCustomError("value_error", message), loc=loc, input=value)
+        for loc, value, message in errors
+    ]
+    return ValidationError.from_exception_data(model, details)

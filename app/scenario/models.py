@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
-from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.scenario.catalog import lookup_bearing
 from app.scenario.channels import (
@@ -25,7 +24,9 @@ from app.scenario.channels import (
     describe_channel,
     per_ball_channel,
 )
+from app.scenario.errors import invalid
 from app.scenario.rig import Drive, Loading
+from app.scenario.transmission import Transmission
 
 
 class _Model(BaseModel):
@@ -33,15 +34,6 @@ class _Model(BaseModel):
     model_config = ConfigDict(
         extra="forbid", allow_inf_nan=False, populate_by_name=True, serialize_by_alias=True, strict=True
     )
-
-
-def invalid(model: str, errors: list[tuple[tuple, Any, str]]) -> ValidationError:
-    """A ValidationError whose entries point at fields: ``(location, input, message)``."""
-    details = [
-        InitErrorDetails(type=PydanticCustomError("value_error", message), loc=loc, input=value)
-        for loc, value, message in errors
-    ]
-    return ValidationError.from_exception_data(model, details)
 
 
 class Body(_Model):
@@ -379,6 +371,9 @@ class Scenario(_Model):
         "motor_speed in bench mode",
     )
     noise: Noise = Field(default_factory=Noise)
+    transmission: Transmission | None = Field(
+        None, description="a twin's measurement chain: what acc_sensor measures on a real rig (path modes, "
+        "shaft harmonics, background noise; fitted by bench calibrate); null: the housing acceleration")
 
     @model_validator(mode="after")
     def _check_consistency(self) -> Scenario:
@@ -413,8 +408,13 @@ class Scenario(_Model):
         return self
 
     def canonical_json(self) -> str:
-        """The scenario with every default filled in, as compact JSON with sorted keys."""
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """The scenario with every default filled in, as compact JSON with sorted keys.  A scenario
+        without a ``transmission`` has no such key, so that its hash is the one it had before the
+        section existed (stored results still answer it)."""
+        document = self.model_dump(mode="json")
+        if document["transmission"] is None:
+            del document["transmission"]
+        return json.dumps(document, sort_keys=True, separators=(",", ":"))
 
     def content_hash(self) -> str:
         """SHA-256 of :meth:`canonical_json`: equal for scenarios that simulate identically."""

@@ -148,7 +148,8 @@ def get_signals(job_id: str, factory: FactoryDep, caller: CallerDep,
                     headers={"Content-Disposition": f'attachment; filename="{job_id}.{format}"'})
 
 
-def _artefact(factory: Factory, job_id: str, caller: Caller, name: str, if_none_match: str | None) -> Response:
+def artefact(factory: Factory, job_id: str, caller: Caller, name: str, if_none_match: str | None) -> Response:
+    """A stored artefact of a succeeded, unpruned job the caller may see (304 if ``if_none_match`` holds its ETag)."""
     _unpruned(_result(factory, job_id, caller))
     with factory() as session:  # the content (deferred) is read only when it is sent
         artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == name))
@@ -167,7 +168,7 @@ def _artefact(factory: Factory, job_id: str, caller: Caller, name: str, if_none_
                        **documented(404, 409, 410)})
 def get_report(job_id: str, factory: FactoryDep, caller: CallerDep,
                if_none_match: str | None = Header(None)) -> Response:
-    return _artefact(factory, job_id, caller, "report.pdf", if_none_match)
+    return artefact(factory, job_id, caller, "report.pdf", if_none_match)
 
 
 @router.get("/{job_id}/figures/{name}.png", summary="A report figure",
@@ -175,7 +176,7 @@ def get_report(job_id: str, factory: FactoryDep, caller: CallerDep,
                        **documented(404, 409, 410)})
 def get_figure(job_id: str, name: str, factory: FactoryDep, caller: CallerDep,
                if_none_match: str | None = Header(None)) -> Response:
-    return _artefact(factory, job_id, caller, f"{name}.png", if_none_match)
+    return artefact(factory, job_id, caller, f"{name}.png", if_none_match)
 
 
 @router.get("/{job_id}/deliveries", response_model=list[DeliveryView], summary="The job's completion webhook "

@@ -1,0 +1,70 @@
+"""Twin calibrations (``POST /v1/calibrations``): the upload's parameters and its reading into a
+recording of a known condition.  The job that fits it is :mod:`app.jobs.handlers.calibration`."""
+
+from __future__ import annotations
+
+import json
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from app.analysis.units import normalise_unit
+from app.jobs.measured import FORMATS
+from app.scenario.transmission import MAX_MODES
+
+
+class CalibrationRequest(BaseModel):
+    """The parameters of a calibration (the query of ``POST /v1/calibrations``): one recording
+    of a known condition, uploaded as the body."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    format: str = Field(pattern=f"^({'|'.join(FORMATS)})$", description="the upload's format, as for an analysis")
+    bearing: str = Field(min_length=1, max_length=50, description="catalog designation, e.g. 6205")
+    defect: str = Field(max_length=2000, description="the recording's condition: a scenario defect as JSON (an "
+                        "object, or a list of them), or none for a healthy bearing")
+    speed_hz: float | None = Field(None, gt=0, le=1000, description="shaft speed, Hz (default: the file's)")
+    sample_rate: float | None = Field(None, gt=0, le=1e6, description="Hz (default: the file's)")
+    channel: str | None = Field(None, max_length=100, description="column or MAT variable, as for an analysis")
+    unit: Literal["g", "m/s^2"] = Field("m/s^2", description="the recording's unit (m/s2 is taken as m/s^2)")
+    modes: int = Field(6, ge=1, le=MAX_MODES, description="path modes to fit")
+    name: str = Field("", max_length=200)
+    report: bool = True
+
+    @field_validator("unit", mode="before")
+    @classmethod
+    def _spelling(cls, value):
+        try:
+            return normalise_unit(value) if isinstance(value, str) else value
+        except ValueError:
+            return value  # the Literal refuses it, listing the choices
+
+    def defects(self) -> list[dict]:
+        """The condition as scenario defects (ValueError: neither JSON nor none)."""
+        if self.defect.strip().lower() == "none":
+            return []
+        value = json.loads(self.defect)
+        value = value if isinstance(value, list) else [value]
+        if not all(isinstance(d, dict) for d in value):
+            raise ValueError("a defect is a JSON object, e.g. {\"location\": \"outer\", \"width\": 0.000178}")
+        return value
+
+
+def request_json(request: CalibrationRequest) -> str:
+    return json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))
+
+
+def read_recording(content: bytes, request: CalibrationRequest, max_values: int | None):
+    """The upload as a :class:`app.twin.Recording` (raises AnalysisError for a file that cannot
+    be read, CalibrationError for a condition or speed that cannot be used)."""
+    import tempfile
+    from pathlib import Path
+
+    from app.twin.manifest import read_recording as read_file
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / f"upload.{request.format}"
+        path.write_bytes(content)
+        return read_file(path, channel=request.channel, fs=request.sample_rate, speed_hz=request.speed_hz,
+                         unit=request.unit, defects=request.defects(), name=request.name or "upload",
+                         max_values=max_values)

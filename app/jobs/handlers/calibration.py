@@ -1,0 +1,51 @@
+"""Calibration jobs: a twin fitted to an uploaded recording of a known condition, with its report."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from app import signals
+from app.jobs.calibration import CalibrationRequest, read_recording
+from app.jobs.handlers.context import JobContext
+from app.jobs.output import ArtefactData, JobOutput
+
+FIT_SHARE = 0.9  # of the job's progress; the rest is the report
+
+
+def run(job, context: JobContext) -> JobOutput:
+    """The job's upload (``job.input``) fitted with its parameters (``job.args``)."""
+    from app.twin.calibrate import calibrate
+
+    request = CalibrationRequest.model_validate_json(job.args)
+    context.checkpoint(0.02)
+    recording = read_recording(job.input, request, context.settings.max_upload_values)
+    result = calibrate([recording], {"designation": request.bearing}, n_modes=request.modes,
+                       progress=lambda fraction: context.checkpoint(FIT_SHARE * fraction))
+    artefacts = [ArtefactData("twin.json", "application/json", json.dumps(result.scenario, indent=2).encode())]
+    if request.report:
+        from app.reports.calibration import write_calibration_report
+
+        with tempfile.TemporaryDirectory() as folder:
+            pdf = Path(folder) / "report.pdf"
+            write_calibration_report(result, pdf)
+            artefacts.append(ArtefactData("report.pdf", "application/pdf", pdf.read_bytes()))
+    context.checkpoint(1.0)
+    fit = result.records[0]
+    n = min(fit.recording.size, fit.twin.size)
+    channels = {"time": np.arange(n) / fit.fs, "recording": fit.recording[:n], "twin": fit.twin[:n]}
+    summary = {"provenance": {"kind": "calibration", "request": request.model_dump(), "samples": int(recording.x.size),
+                              "sample_rate": recording.fs, "speed_hz": recording.speed_hz},
+               **result.summary()}
+    return JobOutput(summary=summary, signals=signals.pack(channels, {"calibration": request.model_dump()},
+                                                           {"kind": "calibration"}),
+                     sample_rate=fit.fs, engine_version=_engine_version(), artefacts=artefacts)
+
+
+def _engine_version() -> str:
+    from app.engine import ENGINE_VERSION
+
+    return ENGINE_VERSION
