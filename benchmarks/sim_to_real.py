@@ -10,8 +10,9 @@
    times 1, 4 and 16: a machine is not always as quiet as the records it was fitted to), at the
    manifest's sample rate; 2 s each, cut in 1 s windows.
 2. Features of each window from the project's own analysis (``app.analysis.analyze``): each
-   defect family's line score, the impulsiveness, the raw and in-band kurtosis, the crest
-   factor and where the demodulation band lies.  The calibrated diagnosis itself is not used.
+   defect family's line score, where the demodulation band lies, and (``--features all``) the
+   impulsiveness, the raw and in-band kurtosis and the crest factor.  The calibrated diagnosis
+   itself is not used.
 3. A random forest (scikit-learn) trained on them classifies every 1 s window of every record of
    the manifest; a record's answer is its windows' majority.  No real record enters the training.
 4. The same pipeline trained on the uncalibrated rig (the twin without its measurement chain,
@@ -96,13 +97,20 @@ def training_scenarios(rig: dict, speeds: tuple[float, float], fs: float, seeds:
     return out
 
 
-def features(x: np.ndarray, fs: float, speed_hz: float, geometry: BearingGeometry) -> list[float]:
+FEATURE_SETS = ("all", "lines")
+
+
+def features(x: np.ndarray, fs: float, speed_hz: float, geometry: BearingGeometry, kind: str = "all") -> list[float]:
+    """``all``: the families' line scores, impulsiveness, kurtoses, crest factor and band;
+    ``lines``: the line scores and the band only (nothing that grows with the impacts' level)."""
     a = analyze(x, fs, geometry, speed_hz=speed_hz)
     scores = {f.name: f.score for f in a.families}
+    lines = [*(scores.get(name, 0.0) for name in FAMILIES), 2 * a.band[0] / fs, 2 * a.band[1] / fs]
+    if kind == "lines":
+        return lines
     raw = signal_metrics(x)
-    return [*(scores.get(name, 0.0) for name in FAMILIES), float(np.log1p(max(a.impulsiveness, 0.0))),
-            float(np.log(raw.kurtosis)), float(np.log(max(a.band_kurtosis, 1e-3) + 3.0)), raw.crest_factor,
-            2 * a.band[0] / fs, 2 * a.band[1] / fs]
+    return lines + [float(np.log1p(max(a.impulsiveness, 0.0))), float(np.log(raw.kurtosis)),
+                    float(np.log(max(a.band_kurtosis, 1e-3) + 3.0)), raw.crest_factor]
 
 
 def windows(x: np.ndarray, fs: float) -> list[np.ndarray]:
@@ -111,12 +119,12 @@ def windows(x: np.ndarray, fs: float) -> list[np.ndarray]:
 
 
 def _simulated_features(job) -> tuple[str, list[list[float]]]:
-    label, scenario = job
+    label, scenario, kind = job
     result = simulate(scenario)
     fs = scenario["simulation"]["sample_rate"]
     geometry = _geometry(scenario)
     x = result.channels["acc_sensor"]
-    return label, [features(w, fs, scenario["operation"]["speed_hz"], geometry) for w in windows(x, fs)]
+    return label, [features(w, fs, scenario["operation"]["speed_hz"], geometry, kind) for w in windows(x, fs)]
 
 
 def _geometry(scenario: dict) -> BearingGeometry:
@@ -124,12 +132,13 @@ def _geometry(scenario: dict) -> BearingGeometry:
     return BearingGeometry(b.n_balls, b.ball_diameter, b.pitch_diameter, b.contact_angle_deg)
 
 
-def train(rig: dict, speeds, fs: float, seeds: int, backgrounds, workers: int):
+def train(rig: dict, speeds, fs: float, seeds: int, backgrounds, kind: str, workers: int):
     from sklearn.ensemble import RandomForestClassifier
 
     X, y = [], []
     with ProcessPoolExecutor(workers) as pool:
-        for label, rows in pool.map(_simulated_features, training_scenarios(rig, speeds, fs, seeds, backgrounds)):
+        jobs = [(label, scenario, kind) for label, scenario in training_scenarios(rig, speeds, fs, seeds, backgrounds)]
+        for label, rows in pool.map(_simulated_features, jobs):
             X += rows
             y += [label] * len(rows)
     model = RandomForestClassifier(n_estimators=300, min_samples_leaf=2, random_state=0)
@@ -137,10 +146,11 @@ def train(rig: dict, speeds, fs: float, seeds: int, backgrounds, workers: int):
     return model, len(X)
 
 
-def classify(model, records, entries, geometry) -> list[dict]:
+def classify(model, records, entries, geometry, kind: str) -> list[dict]:
     out = []
     for recording, entry in zip(records, entries):
-        rows = [features(w, recording.fs, recording.speed_hz, geometry) for w in windows(recording.x, recording.fs)]
+        rows = [features(w, recording.fs, recording.speed_hz, geometry, kind)
+                for w in windows(recording.x, recording.fs)]
         predicted = list(model.predict(np.array(rows)))
         votes = {label: predicted.count(label) for label in LABELS}
         majority = max(LABELS, key=lambda label: (votes[label], -LABELS.index(label)))
@@ -163,10 +173,10 @@ def accuracies(records: list[dict]) -> dict:
                           for t in LABELS}}
 
 
-def run(rig: dict, records, entries, geometry, speeds, fs, seeds, backgrounds, workers) -> dict:
+def run(rig: dict, records, entries, geometry, speeds, fs, seeds, backgrounds, kind, workers) -> dict:
     started = time.perf_counter()
-    model, n = train(rig, speeds, fs, seeds, backgrounds, workers)
-    classified = classify(model, records, entries, geometry)
+    model, n = train(rig, speeds, fs, seeds, backgrounds, kind, workers)
+    classified = classify(model, records, entries, geometry, kind)
     return {"training_windows": n, "seconds": round(time.perf_counter() - started, 1), "records": classified,
             "accuracy": accuracies(classified)}
 
@@ -201,6 +211,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--backgrounds", default="1,4,16",
                         help="background noise power factors of the training sweep (default 1,4,16)")
+    parser.add_argument("--features", choices=FEATURE_SETS, default="all",
+                        help="all (default), or lines: the families' line scores and the band only")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -215,8 +227,9 @@ def main() -> None:
     speeds = (min(r.speed_hz for r in records), max(r.speed_hz for r in records))
     geometry = _geometry(twin)
     backgrounds = tuple(float(f) for f in args.backgrounds.split(","))
-    calibrated = run(twin, records, entries, geometry, speeds, fs, args.seeds, backgrounds, args.workers)
-    baseline = run(baseline_rig(twin), records, entries, geometry, speeds, fs, args.seeds, backgrounds, args.workers)
+    options = (args.seeds, backgrounds, args.features, args.workers)
+    calibrated = run(twin, records, entries, geometry, speeds, fs, *options)
+    baseline = run(baseline_rig(twin), records, entries, geometry, speeds, fs, *options)
     if args.json:
         print(json.dumps({**calibrated, "baseline": baseline}, indent=2))
     else:

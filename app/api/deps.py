@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import tempfile
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -76,6 +77,7 @@ SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
 JSON_TYPES = ("application/json", "application/problem+json")
+SPOOL_BYTES = 1 << 20  # of a request body held in memory while it arrives; the rest waits on disk
 
 
 def content_type(request: Request) -> str:
@@ -88,13 +90,18 @@ async def read_body(request: Request, limit: int) -> bytes:
     declared = request.headers.get("content-length")
     if declared and declared.isdigit() and int(declared) > limit:
         raise Problem(413, f"the request has {declared} bytes; the limit is {limit}")
-    chunks, size = [], 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > limit:
-            raise Problem(413, f"the request has more than {limit} bytes, the limit")
-        chunks.append(chunk)
-    return b"".join(chunks)
+    # Spooled, not a list of chunks: past SPOOL_BYTES the body waits on disk, so that a body refused
+    # at its limit leaves nothing behind in the API's heap (thousands of small freed chunks are not
+    # given back to the system; one buffer or file is).
+    size = 0
+    with tempfile.SpooledTemporaryFile(max_size=SPOOL_BYTES) as spool:
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > limit:
+                raise Problem(413, f"the request has more than {limit} bytes, the limit")
+            spool.write(chunk)
+        spool.seek(0)
+        return spool.read()
 
 
 async def read_json_body(request: Request, settings: Settings) -> dict:
