@@ -14,6 +14,18 @@ def database_url(request, tmp_path):
 
 
 @pytest.fixture
+def factory(database_url):
+    """A session factory over ``database_url``, migrated to the newest schema."""
+    from app.store.db import make_engine, session_factory
+    from app.store.migrate import upgrade
+
+    upgrade(database_url)
+    engine = make_engine(database_url)
+    yield session_factory(engine)
+    engine.dispose()
+
+
+@pytest.fixture
 def api(tmp_path):
     """The API in this process (FastAPI's TestClient) over a new SQLite file, without auth and
     without workers: for the request handling that needs no real server.  What needs real

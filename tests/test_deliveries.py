@@ -52,14 +52,6 @@ class Receiver:
 
 
 @pytest.fixture
-def factory(database_url):
-    upgrade(database_url)
-    engine = make_engine(database_url)
-    yield session_factory(engine)
-    engine.dispose()
-
-
-@pytest.fixture
 def receiver():
     made = []
 

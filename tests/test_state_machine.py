@@ -14,8 +14,7 @@ from app.jobs import queue
 from app.jobs.kinds import KINDS, JobKind, RetryPolicy, register
 from app.jobs.output import JobOutput, JobStopped
 from app.jobs.worker import Outcome, run_one
-from app.store.db import WRITE, make_engine, session_factory, utcnow
-from app.store.migrate import upgrade
+from app.store.db import WRITE, make_engine, utcnow
 from app.store.models import Job
 from app.store.status import TRANSITIONS, IllegalTransition, JobStatus, check_transition
 
@@ -65,14 +64,6 @@ def test_kind():
                      retry=RetryPolicy(transient=(Transient,), backoff_seconds=30.0)))
     yield
     KINDS.pop("test")
-
-
-@pytest.fixture
-def factory(database_url):
-    upgrade(database_url)
-    engine = make_engine(database_url)
-    yield session_factory(engine)
-    engine.dispose()
 
 
 SETTINGS = Settings(job_time_limit=60, lease_seconds=30)

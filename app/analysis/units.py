@@ -17,3 +17,13 @@ def normalise_unit(text: str) -> str:
         return _SPELLINGS[text.strip().lower()]
     except (KeyError, AttributeError):
         raise ValueError(f"unit {text!r}: one of {', '.join(UNITS)} (m/s2 for m/s^2)") from None
+
+
+def spelled_unit(value):
+    """A model's ``mode="before"`` validator of a unit field: the unit as the report writes it,
+    or the value unchanged for the field's ``Literal`` to refuse with the choices."""
+    try:
+        return normalise_unit(value) if isinstance(value, str) else value
+    except ValueError:
+        return value
+

@@ -8,7 +8,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from app.analysis.units import normalise_unit
+from app.analysis.units import spelled_unit
 from app.jobs.measured import FORMATS
 from app.scenario.transmission import MAX_MODES
 
@@ -31,13 +31,7 @@ class CalibrationRequest(BaseModel):
     name: str = Field("", max_length=200)
     report: bool = True
 
-    @field_validator("unit", mode="before")
-    @classmethod
-    def _spelling(cls, value):
-        try:
-            return normalise_unit(value) if isinstance(value, str) else value
-        except ValueError:
-            return value  # the Literal refuses it, listing the choices
+    _spelling = field_validator("unit", mode="before")(spelled_unit)
 
     def defects(self) -> list[dict]:
         """The condition as scenario defects (ValueError: neither JSON nor none)."""

@@ -11,7 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from app.analysis.units import DEFAULT_UNIT, Unit, normalise_unit
+from app.analysis.units import DEFAULT_UNIT, Unit, spelled_unit
 
 FORMATS = ("csv", "tsv", "txt", "dat", "npz", "wav", "mat")
 GEOMETRY = ("n_balls", "ball_diameter", "pitch_diameter", "contact_angle_deg")
@@ -51,13 +51,7 @@ class AnalysisRequest(BaseModel):
     compare_with: str | None = Field(None, pattern="^[0-9a-f]{32}$", description="a succeeded simulation job "
                                      "whose SES the report draws beside this one, in shaft orders")
 
-    @field_validator("unit", mode="before")
-    @classmethod
-    def _spelling(cls, value):
-        try:
-            return normalise_unit(value) if isinstance(value, str) else value
-        except ValueError:
-            return value  # the Literal refuses it, listing the choices
+    _spelling = field_validator("unit", mode="before")(spelled_unit)
 
     @model_validator(mode="after")
     def _one_bearing(self) -> AnalysisRequest:
