@@ -1,7 +1,6 @@
 """Fit a twin of a real rig to recordings of known condition (``bench calibrate``).
 
-What is fitted, within the bounds of :data:`BOUNDS` (docs/model.md, "The twin's measurement
-chain"):
+What is fitted, within the bounds of :data:`BOUNDS` (docs/model.md, section 10):
 
 - the shaft's damping ratio, which sets how sharp the bearing's impacts are (the paper's rig
   rings at the shaft-on-contact mode near 1.2 kHz; a rig whose records show no such peak has a
@@ -12,10 +11,10 @@ chain"):
 The chain is linear, so it is fitted to spectra, not by simulating each guess: the engine
 simulates each faulty recording's condition once per shaft damping on a short grid, and a
 least-squares fit in log-PSD finds the chain that carries those sources to the recordings.  The
-background noise is the healthy recordings' line-free spectrum where there are any, else a
-share of the recordings' own, chosen (with the shaft's damping) so that the twin's kurtosis
-matches theirs.  The result is checked the honest way: the twin scenario is simulated for each
-recording by the ordinary engine with a seed the fit never saw, and compared.
+background noise is the stationary part (:func:`background`) of the healthy recordings where
+there are any, else of all; the shaft's damping is the one whose twin matches the spectra and
+the kurtosis best.  The result is checked the honest way: the twin scenario is simulated for
+each recording by the ordinary engine with a seed the fit never saw, and compared.
 """
 
 from __future__ import annotations
@@ -53,8 +52,9 @@ START_DAMPING_RATIOS = (0.03, 0.08, 0.2)  # the path fit's starts
 SMOOTH_HZ = 250.0  # the fit's frequency grid: wider than the fault frequencies, so their lines average out
 FIT_LOW_HZ = 100.0
 NOISE_POINTS = 64  # the twin's noise table: log-spaced
-BOUNDS: dict[str, tuple[float, float]] = {"direct": (0.0, 100.0), "frequency_hz": (500.0, math.inf), "damping_ratio": (0.02, 0.5),
-          "gain": (-1000.0, 1000.0), "shaft_damping_ratio": (SHAFT_DAMPING_RATIOS[0], SHAFT_DAMPING_RATIOS[-1])}
+BOUNDS: dict[str, tuple[float, float]] = {
+    "direct": (0.0, 100.0), "frequency_hz": (500.0, math.inf), "damping_ratio": (0.02, 0.5),
+    "gain": (-1000.0, 1000.0), "shaft_damping_ratio": (SHAFT_DAMPING_RATIOS[0], SHAFT_DAMPING_RATIOS[-1])}
 
 
 # --- spectra ----------------------------------------------------------------------------------
@@ -91,7 +91,7 @@ def _smoothed(f: np.ndarray, p: np.ndarray, speed_hz: float, grid: np.ndarray) -
     return out
 
 
-def background(x: np.ndarray, fs: float, grid: np.ndarray, speed_hz: float) -> np.ndarray:
+def background(x: np.ndarray, fs: float, grid: np.ndarray) -> np.ndarray:
     """The stationary part of a recording's PSD on ``grid``: in windows shorter than the spacing
     of a bearing's impacts (BACKGROUND_WINDOW_S), the power of a stationary signal is
     exponentially distributed about its PSD, so its BACKGROUND_QUANTILE over time divided by
@@ -110,13 +110,13 @@ class _Faulty:
     sources: dict = field(default_factory=dict)  # shaft ratio -> (signal, smoothed PSD)
 
 
-def _fit_path(faulty: list[_Faulty], ratio: float, noise: list[np.ndarray], grid: np.ndarray, fit: np.ndarray,
+def _fit_path(faulty: list[_Faulty], ratio: float, level: np.ndarray, grid: np.ndarray, fit: np.ndarray,
               n_modes: int, top_hz: float) -> tuple[float, list[tuple[float, float, float]], float]:
-    """(direct, modes, cost): the chain whose |H|^2 S + N best matches each target in log-PSD,
-    started from a few damping ratios (the best fit is kept)."""
+    """(direct, modes, cost): the chain whose |H|^2 S + N (N = ``level``, the background) best
+    matches each target in log-PSD, started from a few damping ratios (the best fit is kept)."""
     sources = [np.maximum(item.sources[ratio][1][fit], 1e-30) for item in faulty]
     targets = [np.maximum(item.target[fit], 1e-30) for item in faulty]
-    floors = [n[fit] for n in noise]
+    floors = [level[fit]] * len(faulty)
     f = grid[fit]
     ratio_mean = np.exp(np.mean([np.log(np.maximum(t - n, 0.1 * t) / s) for t, n, s in
                                  zip(targets, floors, sources)], axis=0))
@@ -228,11 +228,11 @@ def calibrate(recordings: Sequence[Recording], bearing: dict, *, n_modes: int = 
     # One background for the rig: the log-mean of the stationary part of its healthy recordings,
     # where there are any (a faulty bearing's impacts are never wholly absent from it), else of all.
     quiet = [r for r in recordings if not r.defects] or list(recordings)
-    level = np.exp(np.mean([np.log(background(r.x, r.fs, grid, r.speed_hz)) for r in quiet], axis=0))
+    level = np.exp(np.mean([np.log(background(r.x, r.fs, grid)) for r in quiet], axis=0))
     table = _noise_table(grid, level, grid[-1])
     best = None
     for ratio in SHAFT_DAMPING_RATIOS:
-        direct, modes, cost = _fit_path(faulty, ratio, [level] * len(faulty), grid, fit, n_modes, top_hz)
+        direct, modes, cost = _fit_path(faulty, ratio, level, grid, fit, n_modes, top_hz)
         rng = np.random.default_rng(seed)
         kurtosis_misfit = np.mean([abs(math.log(signal_metrics(_twin_signal(item, ratio, direct, modes, table, rng))
                                                 .kurtosis / item.kurtosis)) for item in faulty])
