@@ -249,19 +249,14 @@ def _defects_arguments(given: list[str] | None, count: int) -> list[list[dict]]:
         raise CliError("--defect is needed: the condition of the recording (a defect as JSON, or none)")
     if len(given) not in (1, count):
         raise CliError(f"--defect given {len(given)} times for {count} recordings: once, or once per recording")
+    from app.twin.conditions import parse_defects
+
     parsed: list[list[dict]] = []
     for text in given:
-        if text.strip().lower() == "none":
-            parsed.append([])
-            continue
         try:
-            value = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise CliError(f"--defect {text!r} is not JSON ({exc.msg}) nor none") from None
-        value = value if isinstance(value, list) else [value]
-        if not all(isinstance(d, dict) for d in value):
-            raise CliError("--defect: a defect is a JSON object, e.g. {\"location\": \"outer\", \"width\": 0.000178}")
-        parsed.append(value)
+            parsed.append(parse_defects(text))
+        except ValueError as exc:
+            raise CliError(f"--defect {text!r} is neither a JSON defect nor none: {exc}") from None
     return parsed * count if len(parsed) == 1 else parsed
 
 

@@ -121,38 +121,38 @@ def short_recording(tmp_path, seconds: float) -> Path:
     return path
 
 
+def refused(tmp_path, capsys, recording: Path, *options: str) -> str:
+    """``bench calibrate`` of ``recording`` exits 2 and writes no twin; its error line."""
+    out = tmp_path / "t.json"
+    assert main(["calibrate", str(recording), "--bearing", "6205", "-o", str(out), "-q", *options]) == 2
+    assert not out.exists()
+    return capsys.readouterr().err
+
+
 @pytest.mark.parametrize("extra, message", [
-    (["--defect", "{not json"], "--defect '{not json' is not JSON"),
+    (["--defect", "{not json"], "--defect '{not json' is neither a JSON defect nor none"),
+    (["--defect", "[1]"], "a defect is a JSON object"),
     (["--defect", '{"location": "outer", "width": 0.5}'], "defects[0].width: defect width 0.5 m must be smaller"),
     (["--defect", '{"location": "outer"}', "--defect", "none", "--defect", "none"], "--defect given 3 times"),
     ([], "--defect is needed"),
 ])
 def test_calibrate_refuses_bad_conditions_naming_them(tmp_path, capsys, extra, message):
-    path = short_recording(tmp_path, 2.0)
-    code = main(["calibrate", str(path), "--bearing", "6205", "--speed-hz", "30", "-o", str(tmp_path / "t.json"),
-                 "-q", *extra])
-    assert code == 2 and message in capsys.readouterr().err
-    assert not (tmp_path / "t.json").exists()
+    assert message in refused(tmp_path, capsys, short_recording(tmp_path, 2.0), "--speed-hz", "30", *extra)
 
 
 def test_calibrate_refuses_a_recording_too_short_and_a_contradicted_speed(tmp_path, capsys):
-    path = short_recording(tmp_path, 0.2)
-    assert main(["calibrate", str(path), "--bearing", "6205", "--speed-hz", "30", "--defect", "none",
-                 "-o", str(tmp_path / "t.json"), "-q"]) == 2
-    assert "holds 0.2 s: at least 0.5 s" in capsys.readouterr().err
+    error = refused(tmp_path, capsys, short_recording(tmp_path, 0.2), "--speed-hz", "30", "--defect", "none")
+    assert "holds 0.2 s: at least 0.5 s" in error
     result = simulate(scenario(duration=0.6) | {"outputs": ["acc_sensor", "omega"]})
     result.save_npz(tmp_path / "r.npz")
-    assert main(["calibrate", str(tmp_path / "r.npz"), "--bearing", "6205", "--speed-hz", "40", "--defect", "none",
-                 "--channel", "acc_sensor", "-o", str(tmp_path / "t.json"), "-q"]) == 2
-    assert "speed 40 Hz contradicts the file's 29.95 Hz (its omega column)" in capsys.readouterr().err
-    assert not (tmp_path / "t.json").exists()
+    error = refused(tmp_path, capsys, tmp_path / "r.npz", "--speed-hz", "40", "--defect", "none",
+                    "--channel", "acc_sensor")
+    assert "speed 40 Hz contradicts the file's 29.95 Hz (the omega column)" in error
 
 
 def test_calibrate_needs_a_faulty_recording(tmp_path, capsys):
-    path = short_recording(tmp_path, 2.0)
-    assert main(["calibrate", str(path), "--bearing", "6205", "--speed-hz", "30", "--defect", "none",
-                 "-o", str(tmp_path / "t.json"), "-q"]) == 2
-    assert "no recording of a faulty bearing" in capsys.readouterr().err
+    error = refused(tmp_path, capsys, short_recording(tmp_path, 2.0), "--speed-hz", "30", "--defect", "none")
+    assert "no recording of a faulty bearing" in error
 
 
 @pytest.mark.slow
@@ -182,12 +182,17 @@ def test_the_shipped_twin_is_what_the_manifest_gives(tmp_path):
             assert value == b[key], key
 
 
-def test_the_shipped_twin_runs_as_it_is_and_keeps_its_rig_with_a_defect():
+def test_the_shipped_twin_puts_an_outer_race_fault_in_cwrus_resonance_band():
+    """Run as the rule says (a defect and a speed added), the twin's impacts ring where CWRU's
+    drive-end records do, 2.5-4 kHz; the bare model's ring at its 1.2 kHz contact mode."""
     twin = json.loads(SHIPPED.read_text())
-    rig = load_scenario(twin)
-    assert rig.transmission is not None and not rig.defects
-    faulty = load_scenario({**twin, "defects": [OUTER]})
-    assert faulty.transmission == rig.transmission and faulty.bearing == rig.bearing
+    assert load_scenario(twin).transmission is not None and twin["defects"] == []
+    faulty = {**twin, "defects": [OUTER], "operation": {**twin["operation"], "speed_hz": 29.95},
+              "simulation": {**twin["simulation"], "duration": 1.0}}
+    profile = band_profile(simulate(faulty)["acc_sensor"], 12000.0, 5500.0)  # 500 Hz bands
+    assert 2500 <= 500 * int(np.argmax(profile)) < 4000
+    bare = simulate(scenario(duration=1.0))
+    assert 1000 <= 500 * int(np.argmax(band_profile(bare["acc_sensor"], 12000.0, 5500.0))) < 1500
 
 
 def test_a_manifest_reads_compressed_recordings_and_maps_edm_faults(tmp_path):

@@ -9,8 +9,9 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from app.analysis.units import spelled_unit
-from app.jobs.measured import FORMATS
+from app.jobs.measured import FORMATS, read_upload
 from app.scenario.transmission import MAX_MODES
+from app.twin.conditions import parse_defects
 
 
 class CalibrationRequest(BaseModel):
@@ -35,13 +36,7 @@ class CalibrationRequest(BaseModel):
 
     def defects(self) -> list[dict]:
         """The condition as scenario defects (ValueError: neither JSON nor none)."""
-        if self.defect.strip().lower() == "none":
-            return []
-        value = json.loads(self.defect)
-        value = value if isinstance(value, list) else [value]
-        if not all(isinstance(d, dict) for d in value):
-            raise ValueError("a defect is a JSON object, e.g. {\"location\": \"outer\", \"width\": 0.000178}")
-        return value
+        return parse_defects(self.defect)
 
 
 def request_json(request: CalibrationRequest) -> str:
@@ -49,16 +44,10 @@ def request_json(request: CalibrationRequest) -> str:
 
 
 def read_recording(content: bytes, request: CalibrationRequest, max_values: int | None):
-    """The upload as a :class:`app.twin.Recording` (raises AnalysisError for a file that cannot
-    be read, CalibrationError for a condition or speed that cannot be used)."""
-    import tempfile
-    from pathlib import Path
+    """The upload as a :class:`app.twin.conditions.Recording` (raises AnalysisError, ChannelError
+    for a file that cannot be read, CalibrationError for a condition or speed that cannot be
+    used)."""
+    from app.twin.manifest import recording_of
 
-    from app.twin.manifest import read_recording as read_file
-
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / f"upload.{request.format}"
-        path.write_bytes(content)
-        return read_file(path, channel=request.channel, fs=request.sample_rate, speed_hz=request.speed_hz,
-                         unit=request.unit, defects=request.defects(), name=request.name or "upload",
-                         max_values=max_values)
+    return recording_of(read_upload(content, request, max_values), speed_hz=request.speed_hz, unit=request.unit,
+                        defects=request.defects(), name=request.name or "upload")

@@ -88,9 +88,10 @@ class AnalysisRequest(BaseModel):
         return custom_bearing(self.n_balls, self.ball_diameter, self.pitch_diameter, self.contact_angle_deg or 0.0)
 
 
-def read_upload(content: bytes, request: AnalysisRequest, max_values: int | None):
-    """The uploaded signal (raises AnalysisError for a file that cannot be read, or that holds
-    more than ``max_values`` values)."""
+def read_upload(content: bytes, request, max_values: int | None):
+    """The uploaded signal of a request with ``format``, ``channel`` and ``sample_rate`` (an
+    analysis' or a calibration's); raises AnalysisError for a file that cannot be read, or that
+    holds more than ``max_values`` values."""
     from app.analysis.readers import read_signal
 
     with tempfile.TemporaryDirectory() as folder:

@@ -6,6 +6,7 @@ the fitted shaft damping and measurement chain) plus a recording's defects and s
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -44,6 +45,18 @@ class Recording:
 
 
 MIN_SECONDS = 0.5
+
+
+def parse_defects(text: str) -> list[dict]:
+    """A condition as text: a scenario defect as JSON (an object, or a list of them), or
+    ``none`` for a healthy bearing.  ValueError otherwise."""
+    if text.strip().lower() == "none":
+        return []
+    value = json.loads(text)  # a JSONDecodeError is a ValueError
+    value = value if isinstance(value, list) else [value]
+    if not all(isinstance(d, dict) for d in value):
+        raise ValueError('a defect is a JSON object, e.g. {"location": "outer", "width": 0.000178}')
+    return value
 
 
 def check_recordings(recordings: Sequence[Recording], bearing: dict, n_modes: int = N_MODES) -> None:

@@ -71,26 +71,20 @@ def _plain(path: Path, compression: str | None) -> Iterator[Path]:
         yield plain
 
 
-def read_recording(path: Path, *, channel: str | None, fs: float | None, speed_hz: float | None, unit: str,
-                   defects: list[dict], name: str, compression: str | None = None,
-                   max_values: int | None = None) -> Recording:
-    """One recording, in m/s^2, with its speed from the caller or the file (at most
-    ``max_values`` values read)."""
-    from app.analysis import AnalysisError
-    from app.analysis.readers import ChannelError, read_signal
+def recording_of(signal, *, speed_hz: float | None, unit: str, defects: list[dict], name: str) -> Recording:
+    """A read signal (:class:`app.analysis.readers.Signal`) as a recording in m/s^2, its speed
+    the caller's or, by :func:`app.analysis.recording.shaft_speed`'s rule, the file's (an omega
+    column's mean); a given speed may differ from the file's by SPEED_TOLERANCE."""
+    from app.analysis.recording import MissingSpeed, shaft_speed
 
     if unit not in UNIT_SCALE:
         raise CalibrationError(f"{name}: unit {unit!r}: the fit needs an acceleration, g or m/s^2", "unit")
     try:
-        with _plain(path, compression) as plain:
-            signal = read_signal(plain, channel, fs, max_values)
-    except ChannelError as exc:
-        raise CalibrationError(f"{name}: {exc}", "channel") from None
-    except (AnalysisError, OSError) as exc:
-        raise CalibrationError(f"{name}: {exc}", "body") from None
-    in_file, source = signal.speed_hz, signal.speed_source
-    if in_file is None and signal.omega is not None:
-        in_file, source = float(signal.omega.mean()) / (2 * math.pi), "its omega column"
+        in_file, omega, source = shaft_speed(signal)
+    except MissingSpeed:
+        in_file, omega, source = None, None, None
+    if omega is not None:
+        in_file = float(omega.mean()) / (2 * math.pi)
     speed = speed_hz or in_file
     if not speed or speed <= 0:
         raise CalibrationError(f"{name}: the shaft speed is needed (the file holds none): give it", "speed_hz")
@@ -98,6 +92,22 @@ def read_recording(path: Path, *, channel: str | None, fs: float | None, speed_h
         raise CalibrationError(f"{name}: speed {speed_hz:g} Hz contradicts the file's {in_file:g} Hz ({source}) "
                                f"by more than {SPEED_TOLERANCE:.0%}", "speed_hz")
     return Recording(signal.x * UNIT_SCALE[unit], signal.fs, float(speed), defects, name)
+
+
+def read_recording(path: Path, *, channel: str | None, fs: float | None, speed_hz: float | None, unit: str,
+                   defects: list[dict], name: str, compression: str | None = None) -> Recording:
+    """One recording of a file (:func:`recording_of`)."""
+    from app.analysis import AnalysisError
+    from app.analysis.readers import ChannelError, read_signal
+
+    try:
+        with _plain(path, compression) as plain:
+            signal = read_signal(plain, channel, fs)
+    except ChannelError as exc:
+        raise CalibrationError(f"{name}: {exc}", "channel") from None
+    except (AnalysisError, OSError) as exc:
+        raise CalibrationError(f"{name}: {exc}", "body") from None
+    return recording_of(signal, speed_hz=speed_hz, unit=unit, defects=defects, name=name)
 
 
 def read_manifest(path: str | Path) -> tuple[list[Recording], str | None]:

@@ -8,6 +8,8 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
+from app.analysis.analyze import AnalysisError
+from app.analysis.readers import ChannelError
 from app.api.deps import CallerDep, FactoryDep, SettingsDep, admit, content_type, read_body
 from app.api.problems import Problem, documented
 from app.api.routes.analyses import UPLOAD_TYPES
@@ -42,6 +44,10 @@ async def submit_calibration(request: Request, response: Response, params: Annot
         # not validate, a speed it cannot use, a recording too short.
         recording = await run_in_threadpool(read_recording, content, params, settings.max_upload_values)
         check_recordings([recording], {"designation": params.bearing}, params.modes)
+    except ChannelError as exc:
+        raise Problem.field("channel", str(exc)) from None
+    except AnalysisError as exc:
+        raise Problem.field("body", str(exc)) from None
     except CalibrationError as exc:
         raise Problem.field(exc.field or "body", str(exc)) from None
     job, _ = await run_in_threadpool(partial(queue.insert, factory, "calibration", params, content=content,
