@@ -2,6 +2,9 @@
 #   docker compose up --build --scale worker=4
 # Settings are BENCH_* environment variables (README, "Configuration").  The API and every worker
 # migrate the database on start; concurrent migrations wait on a PostgreSQL advisory lock.
+# The database password has no default: compose refuses to start without BENCH_DB_PASSWORD (in the
+# environment or a .env file beside this one), so no deployment runs on a password everyone knows.
+# It goes into a URL as it is: letters and digits (openssl rand -hex 24) need no escaping.
 x-bench: &bench
   build: .
   image: bearing-bench:latest
@@ -10,7 +13,7 @@ x-bench: &bench
     db:
       condition: service_healthy
   environment: &bench-environment
-    BENCH_DATABASE_URL: postgresql+psycopg://bench:${BENCH_DB_PASSWORD:-bench}@db:5432/bench
+    BENCH_DATABASE_URL: postgresql+psycopg://bench:${BENCH_DB_PASSWORD:?set BENCH_DB_PASSWORD to the database password}@db:5432/bench
     BENCH_LOG_FORMAT: json
     BENCH_LEASE_SECONDS: "30"
     BENCH_JOB_TIME_LIMIT: "3600"
@@ -21,7 +24,7 @@ services:
     restart: unless-stopped
     environment:
       POSTGRES_USER: bench
-      POSTGRES_PASSWORD: ${BENCH_DB_PASSWORD:-bench}
+      POSTGRES_PASSWORD: ${BENCH_DB_PASSWORD:?set BENCH_DB_PASSWORD to the database password}
       POSTGRES_DB: bench
     volumes:
       - pgdata:/var/lib/postgresql/data

@@ -357,7 +357,9 @@ def _database_url(args) -> str:
 
 
 LOOPBACK = {"127.0.0.1", "localhost", "::1"}
-LOOPBACK_NAMES = ["localhost", "127.0.0.1", "::1"]  # the Host headers a loopback server answers
+# The Host headers a loopback server answers: Starlette keeps an IPv6 literal's brackets in the host it
+# checks ("[::1]:8000" is "[::1]"), so ::1 is answered by its bracketed form.
+LOOPBACK_NAMES = ["localhost", "127.0.0.1", "::1", "[::1]"]
 
 
 def cmd_serve(args: argparse.Namespace) -> None:
@@ -365,6 +367,7 @@ def cmd_serve(args: argparse.Namespace) -> None:
 
     import uvicorn
 
+    from app.api.connections import ConnectionLimits, protocol_class
     from app.api.main import create_app
     from app.store.migrate import upgrade
 
@@ -379,6 +382,19 @@ def cmd_serve(args: argparse.Namespace) -> None:
     configure_logging(settings.log_format, settings.log_level)
     url = _database_url(args)
     upgrade(url)
+    if args.no_auth:
+        access = "no API keys (--no-auth): every caller is the local admin, any Authorization header is ignored"
+    else:
+        from app.auth.keys import list_keys
+        from app.store.db import make_engine, session_factory, utcnow
+
+        engine, now = make_engine(url), utcnow()
+        valid = sum(k.revoked_at is None and (k.expires_at is None or k.expires_at > now)
+                    for k in list_keys(session_factory(engine)))
+        engine.dispose()
+        # Said at start-up: a server whose keys are all revoked or expired answers every request 401.
+        access = f"API keys required, {valid} valid" + ("" if valid else " (every request is answered 401 until "
+                                                                        "`bench keys create NAME`)")
     workers = None
     if not args.no_workers:
         workers = subprocess.Popen([sys.executable, "-m", "app.cli", "worker", "--concurrency", str(args.workers),
@@ -391,11 +407,15 @@ def cmd_serve(args: argparse.Namespace) -> None:
     # these in place that ends in the finally below instead of killing the process outright.
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    threading.Thread(target=_announce, args=(args, url, 0 if args.no_workers else args.workers), daemon=True).start()
+    threading.Thread(target=_announce, args=(args, url, 0 if args.no_workers else args.workers, access),
+                     daemon=True).start()
     try:
         hosts = settings.allowed_hosts or (LOOPBACK_NAMES if args.host in LOOPBACK else None)
-        uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False, allowed_hosts=hosts), host=args.host, port=args.port,
-                    log_level="warning", access_log=False)  # the app logs each request itself
+        # The protocol adds the header and body deadlines and the connection caps uvicorn lacks
+        # (app/api/connections.py); the app logs each request itself.
+        uvicorn.run(create_app(url, auth=not args.no_auth, migrate=False, allowed_hosts=hosts), host=args.host,
+                    port=args.port, http=protocol_class(ConnectionLimits.of(settings)), log_level="warning",
+                    access_log=False)
     finally:
         if workers is not None:
             workers.terminate()  # the supervisor stops its workers; they hand their jobs back
@@ -405,8 +425,9 @@ def cmd_serve(args: argparse.Namespace) -> None:
                 workers.kill()
 
 
-def _announce(args: argparse.Namespace, database_url: str, workers: int) -> None:
-    """One line once the API answers and its workers have registered: where to go."""
+def _announce(args: argparse.Namespace, database_url: str, workers: int, access: str) -> None:
+    """One line once the API answers and its workers have registered: where to go, and whether it
+    takes API keys (``access``)."""
     import time
 
     import httpx
@@ -414,7 +435,8 @@ def _announce(args: argparse.Namespace, database_url: str, workers: int) -> None
     from app.jobs import registry
     from app.store.db import make_engine, session_factory, utcnow
 
-    base = f"http://{args.host if args.host != '0.0.0.0' else '127.0.0.1'}:{args.port}"
+    host = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(args.host, args.host)
+    base = f"http://{f'[{host}]' if ':' in host else host}:{args.port}"  # an IPv6 address in brackets
     factory = session_factory(make_engine(database_url))
     deadline = time.monotonic() + 600
     while time.monotonic() < deadline:
@@ -425,7 +447,7 @@ def _announce(args: argparse.Namespace, database_url: str, workers: int) -> None
         except Exception:  # not up yet
             up, ready = False, 0
         if up and ready >= workers:
-            print(f"bench: serving {base} (API docs: {base}/docs) with {ready} workers; Ctrl-C stops it",
+            print(f"bench: serving {base} (API docs: {base}/docs) with {ready} workers; {access}; Ctrl-C stops it",
                   file=sys.stderr, flush=True)
             return
         time.sleep(0.5)
@@ -506,7 +528,7 @@ def cmd_webhook_secret(args: argparse.Namespace) -> None:
 def cmd_prune(args: argparse.Namespace) -> None:
     from app.core.config import get_settings
     from app.jobs.retention import prune
-    from app.store.db import make_engine, session_factory
+    from app.store.db import checkpoint, make_engine, session_factory
     from app.store.migrate import upgrade
 
     days = args.older_than_days or get_settings().retention_days
@@ -514,24 +536,42 @@ def cmd_prune(args: argparse.Namespace) -> None:
         raise CliError("--older-than-days must be positive (or set BENCH_RETENTION_DAYS)")
     url = _database_url(args)
     upgrade(url)
-    report = prune(session_factory(make_engine(url)), days, dry_run=args.dry_run)
+    factory = session_factory(make_engine(url))
+    report = prune(factory, days, dry_run=args.dry_run)
+    if not args.dry_run:
+        checkpoint(factory)
     verb = "would delete" if args.dry_run else "deleted"
     print(f"{verb} the signals and artefacts of {report.results} jobs finished before "
           f"{report.cutoff.isoformat(timespec='seconds')}Z ({report.bytes / 1e6:.1f} MB)", file=sys.stderr)
 
 
 def _team(value: str) -> str:
-    import re
+    from app.auth.keys import KeyRefused, check_team
 
-    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", value):
-        raise argparse.ArgumentTypeError(f"{value!r}: a team name is 1-100 letters, digits, '_', '.' or '-'")
-    return value
+    try:
+        return check_team(value)
+    except KeyRefused as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _expiry(value: str, now):
+    """``--expires``: a number of days (30d) or a UTC date or date-time (an offset, if given, is
+    converted), as the naive UTC datetime the database stores; whether it is in the future is
+    the keys' rule (``create_key``)."""
+    from datetime import UTC, datetime, timedelta
+
+    try:
+        if value.endswith("d"):
+            return now + timedelta(days=float(value[:-1]))
+        moment = datetime.fromisoformat(value.removesuffix("Z"))
+        return moment.astimezone(UTC).replace(tzinfo=None) if moment.tzinfo else moment
+    except (ValueError, OverflowError):
+        raise CliError(f"--expires {value!r}: give a number of days (30d) or a UTC date "
+                       f"(2027-06-30 or 2027-06-30T12:00)") from None
 
 
 def cmd_keys(args: argparse.Namespace) -> None:
-    from datetime import datetime, timedelta
-
-    from app.auth.keys import create_key, list_keys, revoke_keys
+    from app.auth.keys import KeyNotFound, KeyRefused, create_key, list_keys, printable, revoke_key
     from app.store.db import make_engine, session_factory, utcnow
     from app.store.migrate import upgrade
 
@@ -539,18 +579,14 @@ def cmd_keys(args: argparse.Namespace) -> None:
     upgrade(url)
     factory = session_factory(make_engine(url))
     if args.keys_command == "create":
-        expires = None
-        if args.expires:
-            try:
-                expires = utcnow() + timedelta(days=float(args.expires[:-1])) if args.expires.endswith("d") \
-                    else datetime.fromisoformat(args.expires.removesuffix("Z"))
-            except ValueError:
-                raise CliError(f"--expires {args.expires!r}: give a number of days (30d) or a UTC date "
-                               f"(2027-06-30 or 2027-06-30T12:00)") from None
-        key, secret = create_key(factory, args.name, args.admin, args.team, expires)
+        expires = _expiry(args.expires, utcnow()) if args.expires else None
+        try:
+            key, secret = create_key(factory, args.name, args.admin, args.team, expires)
+        except KeyRefused as exc:
+            raise CliError(f"{'' if exc.field == 'name' else '--'}{exc.field}: {exc}") from None
         print(secret)
         until = f", expires {key.expires_at.isoformat(timespec='minutes')}Z" if key.expires_at else ""
-        print(f"key {key.id} for {args.name!r} in team {key.team!r}{' (admin)' if args.admin else ''}{until}: "
+        print(f"key {key.id} for {key.name!r} in team {key.team!r}{' (admin)' if args.admin else ''}{until}: "
               f"keep the secret above, it is not stored", file=sys.stderr)
     elif args.keys_command == "list":
         now = utcnow()
@@ -559,12 +595,15 @@ def cmd_keys(args: argparse.Namespace) -> None:
             state = ("revoked " + key.revoked_at.isoformat(timespec="minutes") + "Z" if key.revoked_at else
                      "expired" if key.expires_at and key.expires_at <= now else
                      "valid" + (f" until {key.expires_at.isoformat(timespec='minutes')}Z" if key.expires_at else ""))
-            print(f"{key.id:32}  {key.name[:20]:20}  {key.team[:12]:12}  {'yes' if key.admin else 'no':5}  {state}")
+            # Escaped: a name stored before the names' rules may hold control characters.
+            print(f"{key.id:32}  {printable(key.name)[:20]:20}  {printable(key.team)[:12]:12}  "
+                  f"{'yes' if key.admin else 'no':5}  {state}")
     else:
-        n = revoke_keys(factory, args.name)
-        if not n:
-            raise CliError(f"no valid key named {args.name!r} (or with that id)")
-        print(f"revoked {n} key{'s' if n > 1 else ''} {args.name!r}", file=sys.stderr)
+        try:
+            key = revoke_key(factory, args.key, args.team)
+        except KeyNotFound as exc:
+            raise CliError(str(exc)) from None
+        print(f"revoked key {key.id} {printable(key.name)!r} of team {key.team!r}", file=sys.stderr)
 
 
 def cmd_submit(args: argparse.Namespace) -> None:
@@ -718,14 +757,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("keys", help="API keys")
     keys = p.add_subparsers(dest="keys_command", required=True)
     k = keys.add_parser("create", help="create a key; prints its secret once")
-    k.add_argument("name")
+    k.add_argument("name", help="1-100 printable characters, unique among the team's unrevoked keys")
     k.add_argument("--team", default="default", type=_team, help="the team whose jobs, sweeps and datasets the key sees "
                                                      "(default: default)")
     k.add_argument("--admin", action="store_true", help="sees and may cancel everything, every team")
-    k.add_argument("--expires", help="in days (30d) or at a UTC date (2027-06-30); default: until revoked")
+    k.add_argument("--expires", help="in days (30d) or at a UTC date (2027-06-30), in the future; default: until "
+                                     "revoked")
     k = keys.add_parser("list", help="every key: id, name, team, admin, valid / expired / revoked")
-    k = keys.add_parser("revoke", help="revoke the keys of a name (or one key by its id)")
-    k.add_argument("name")
+    k = keys.add_parser("revoke", help="revoke one key: by its id, or by its name within a team")
+    k.add_argument("key", metavar="NAME_OR_ID", help="the key's id (as keys list shows it), or its name in --team")
+    k.add_argument("--team", type=_team, help="the team of the named key (default: default); with an id, the key "
+                                              "must be of this team")
     for command in keys.choices.values():
         command.add_argument("--database-url", help="default: BENCH_DATABASE_URL or sqlite:///var/bench.db")
         command.set_defaults(func=cmd_keys)

@@ -244,6 +244,19 @@ class Sweep(_Resource):
                     out.write(chunk)
         return path
 
+    def report(self, path: str | Path, timeout: float | None = None, poll: float = 1.0) -> Path:
+        """Write the finished sweep's report (PDF) to ``path``.  The service renders it once, when
+        it is first asked for; this waits for that (TimeoutError after ``timeout`` s)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            response = self.client.request("GET", f"/v1/sweeps/{self.id}/report.pdf")
+            if response.status_code == 200:
+                Path(path).write_bytes(response.content)
+                return Path(path)
+            if deadline is not None and time.monotonic() > deadline:
+                raise TimeoutError(f"the report of sweep {self.id} was not ready within {timeout} s")
+            time.sleep(poll)
+
     def cancel(self) -> Sweep:
         self.view = self.client.request("POST", f"/v1/sweeps/{self.id}/cancel").json()
         return self

@@ -64,6 +64,8 @@ class SweepView(BaseModel):
     name: str
     status: str = Field(description="queued, running, succeeded, failed (a member failed) or cancelled")
     members: int = Field(description="jobs of the sweep (design points x repetitions)")
+    filled: int = Field(description="members queued so far: all of them, but while a large sweep is being "
+                                    "queued in the background")
     counts: dict[str, int] = Field(description="members by job status")
     progress: float = Field(description="mean progress of the members, 0 to 1")
     cached: int = Field(description="members answered from the result cache")
@@ -74,7 +76,7 @@ class SweepView(BaseModel):
     def of(cls, status) -> SweepView:
         sweep = status.sweep
         base = f"/v1/sweeps/{sweep.id}"
-        return cls(id=sweep.id, name=sweep.name, status=status.status, members=sweep.members,
+        return cls(id=sweep.id, name=sweep.name, status=status.status, members=sweep.members, filled=status.filled,
                    counts={s.value: status.counts.get(s, 0) for s in JobStatus},
                    progress=status.progress, cached=status.cached, created_at=sweep.created_at,
                    links={"self": base, "jobs": f"{base}/jobs", "dataset": f"{base}/dataset?format=h5",

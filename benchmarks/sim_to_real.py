@@ -77,7 +77,7 @@ def with_background(rig: dict, factor: float) -> dict:
 
 
 def training_scenarios(rig: dict, speeds: tuple[float, float], fs: float, seeds: int,
-                       backgrounds: tuple[float, ...]) -> list[tuple[str, dict]]:
+                       backgrounds: tuple[float, ...], widths_in: tuple[float, ...] = WIDTHS_IN) -> list[tuple[str, dict]]:
     """(label, scenario) of the sweep: every location and width at both speeds, each background
     level and each seed; healthy with three times the seeds, so that each label has about as
     many windows."""
@@ -85,7 +85,7 @@ def training_scenarios(rig: dict, speeds: tuple[float, float], fs: float, seeds:
     for factor in backgrounds:
         noisy = with_background(rig, factor)
         for label in LABELS:
-            widths = (None,) if label == "healthy" else WIDTHS_IN
+            widths = (None,) if label == "healthy" else widths_in
             for width in widths:
                 for speed in speeds:
                     for seed in range(seeds * (3 if label == "healthy" else 1)):
@@ -132,12 +132,12 @@ def _geometry(scenario: dict) -> BearingGeometry:
     return BearingGeometry(b.n_balls, b.ball_diameter, b.pitch_diameter, b.contact_angle_deg)
 
 
-def train(rig: dict, speeds, fs: float, seeds: int, backgrounds, kind: str, workers: int):
+def train(rig: dict, speeds, fs: float, seeds: int, backgrounds, widths, kind: str, workers: int):
     from sklearn.ensemble import RandomForestClassifier
 
     X, y = [], []
     with ProcessPoolExecutor(workers) as pool:
-        jobs = [(label, scenario, kind) for label, scenario in training_scenarios(rig, speeds, fs, seeds, backgrounds)]
+        jobs = [(label, scenario, kind) for label, scenario in training_scenarios(rig, speeds, fs, seeds, backgrounds, widths)]
         for label, rows in pool.map(_simulated_features, jobs):
             X += rows
             y += [label] * len(rows)
@@ -173,9 +173,9 @@ def accuracies(records: list[dict]) -> dict:
                           for t in LABELS}}
 
 
-def run(rig: dict, records, entries, geometry, speeds, fs, seeds, backgrounds, kind, workers) -> dict:
+def run(rig: dict, records, entries, geometry, speeds, fs, seeds, backgrounds, widths, kind, workers) -> dict:
     started = time.perf_counter()
-    model, n = train(rig, speeds, fs, seeds, backgrounds, kind, workers)
+    model, n = train(rig, speeds, fs, seeds, backgrounds, widths, kind, workers)
     classified = classify(model, records, entries, geometry, kind)
     return {"training_windows": n, "seconds": round(time.perf_counter() - started, 1), "records": classified,
             "accuracy": accuracies(classified)}
@@ -211,6 +211,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--backgrounds", default="1,4,16",
                         help="background noise power factors of the training sweep (default 1,4,16)")
+    parser.add_argument("--widths", default=",".join(str(w) for w in WIDTHS_IN),
+                        help="notch widths of the training sweep, inches (default CWRU's 0.007,0.014,0.021)")
     parser.add_argument("--features", choices=FEATURE_SETS, default="all",
                         help="all (default), or lines: the families' line scores and the band only")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
@@ -227,7 +229,8 @@ def main() -> None:
     speeds = (min(r.speed_hz for r in records), max(r.speed_hz for r in records))
     geometry = _geometry(twin)
     backgrounds = tuple(float(f) for f in args.backgrounds.split(","))
-    options = (args.seeds, backgrounds, args.features, args.workers)
+    widths = tuple(float(w) for w in args.widths.split(","))
+    options = (args.seeds, backgrounds, widths, args.features, args.workers)
     calibrated = run(twin, records, entries, geometry, speeds, fs, *options)
     baseline = run(baseline_rig(twin), records, entries, geometry, speeds, fs, *options)
     if args.json:

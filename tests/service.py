@@ -48,9 +48,11 @@ def start_server(url: str, *options: str, **settings: str) -> tuple[subprocess.P
     port = free_port()
     proc = spawn("serve", "--port", str(port), "--database-url", url, *options, **settings)
     base = f"http://127.0.0.1:{port}"
-    for _ in range(150):
+    # Up to three minutes, not a count of tries: a loaded machine takes its time to import and migrate.
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and proc.poll() is None:
         try:
-            if httpx.get(f"{base}/healthz", timeout=1).status_code == 200:
+            if httpx.get(f"{base}/healthz", timeout=10).status_code == 200:
                 return proc, base
         except httpx.TransportError:
             time.sleep(0.2)

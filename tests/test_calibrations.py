@@ -95,29 +95,33 @@ def test_a_running_calibration_is_cancelled(base, recording):
     ({"defect": "{not json"}, "defect", "neither a JSON defect nor none"),
     ({"defect": json.dumps({"location": "outer", "width": 0.5})}, "defect", "must be smaller"),
     ({"defect": "none"}, "defect", "no recording of a faulty bearing"),
-    ({"speed_hz": 40}, "speed_hz", "contradicts the file's"),
     ({"unit": "mm/s"}, "unit", ""),
     ({"modes": 9}, "modes", ""),
 ])
 def test_bad_input_is_refused_naming_the_field(base, recording, params, field, words):
     with httpx.Client(base_url=base, timeout=60) as c:
         before = [j["id"] for j in c.get("/v1/jobs").json()["jobs"]]
-        if field == "speed_hz":  # a file whose time column and omega say 29.95 Hz
-            result = simulate({**RECORDED, "simulation": {**RECORDED["simulation"], "duration": 1.0},
-                               "outputs": ["acc_sensor", "omega"]})
-            buffer = io.StringIO()
-            np.savetxt(buffer, np.column_stack([result["time"], result["acc_sensor"], result["omega"]]),
-                       delimiter=",", header="time,acc,omega", comments="")
-            content = buffer.getvalue().encode()
-            params = params | {"channel": "acc"}
-        else:
-            content = recording
-        answer = submit(c, content, **params)
+        answer = submit(c, recording, **params)
         assert answer.status_code == 422, answer.text
         problem = answer.json()
         assert answer.headers["content-type"] == "application/problem+json"
         assert problem["errors"][0]["field"] == field and words in problem["errors"][0]["message"]
         assert [j["id"] for j in c.get("/v1/jobs").json()["jobs"]] == before  # nothing queued
+
+
+def test_a_speed_the_file_contradicts_fails_the_job_naming_it(base):
+    """The API does not parse an upload (its omega column's mean is the parse's): the worker
+    refuses the contradiction, and the job fails saying so."""
+    result = simulate({**RECORDED, "simulation": {**RECORDED["simulation"], "duration": 1.0},
+                       "outputs": ["acc_sensor", "omega"]})
+    buffer = io.StringIO()
+    np.savetxt(buffer, np.column_stack([result["time"], result["acc_sensor"], result["omega"]]),
+               delimiter=",", header="time,acc,omega", comments="")
+    with httpx.Client(base_url=base, timeout=60) as c:
+        answer = submit(c, buffer.getvalue().encode(), speed_hz=40, channel="acc")
+        assert answer.status_code == 202, answer.text
+        done = wait_for(c, answer.json()["id"], timeout=300)
+        assert done["status"] == "failed" and "contradicts the file's" in done["error"], done
 
 
 def test_a_recording_too_short_is_refused(base):

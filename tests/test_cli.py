@@ -3,6 +3,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
 
@@ -122,9 +123,43 @@ def test_serve_says_where_it_is_once_ready_and_ctrl_c_is_a_clean_exit(tmp_path):
             time.sleep(0.2)
         line = next(t for t in log_tail(proc).splitlines() if t.startswith("bench: serving"))
         assert f"http://127.0.0.1:{port}" in line and f"http://127.0.0.1:{port}/docs" in line and "1 workers" in line
+        assert "no API keys (--no-auth)" in line and "any Authorization header is ignored" in line
+        # A key sent to a server without keys is answered as the local user, and said once in the log.
+        for _ in range(2):
+            assert httpx.get(f"http://127.0.0.1:{port}/v1/jobs", headers={"Authorization": "Bearer bogus"},
+                             timeout=30).status_code == 200
+        assert log_tail(proc, 100_000).count("a request carries an Authorization header, which this server ignores") == 1
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=90) == 0, log_tail(proc)
+
+
+@pytest.mark.service
+def test_serve_says_at_start_up_that_keys_are_required_and_how_many_are_valid(tmp_path):
+    import signal
+    import time
+
+    from tests.service import create_key, free_port, log_tail, spawn
+
+    url = f"sqlite:///{tmp_path / 'keys.db'}"
+
+    def start_up_line() -> str:
+        proc = spawn("serve", "--port", str(free_port()), "--no-workers", "--database-url", url)
+        try:
+            deadline = time.monotonic() + 180
+            while "bench: serving" not in log_tail(proc) and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.2)
+            return next(t for t in log_tail(proc).splitlines() if t.startswith("bench: serving"))
+        finally:
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(timeout=90) == 0, log_tail(proc)
+
+    assert "API keys required, 0 valid (every request is answered 401 until `bench keys create NAME`)" in start_up_line()
+    for name in ("alice", "bob", "carol"):
+        create_key(url, name)
+    assert bench("keys", "revoke", "carol", "--database-url", url).returncode == 0
+    line = start_up_line()
+    assert "API keys required, 2 valid;" in line and "401" not in line
 
 
 # --- bench analyze: MAT files, units, a bearing by its geometry ----------------------------------

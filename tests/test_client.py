@@ -86,6 +86,7 @@ def test_a_sweep_and_its_dataset_and_an_analysis(server, tmp_path):
         assert sweep.status == "succeeded" and len(sweep.jobs()) == 2
         with h5py.File(sweep.dataset(tmp_path / "d.h5"), "r") as f:
             assert f["signals/acc_sensor"].shape == (2, 20000)
+        assert sweep.report(tmp_path / "sweep.pdf", timeout=300).read_bytes().startswith(b"%PDF")
         t = np.arange(20000) / 20000
         x = bench.jobs(tag="client")[0].signals(channels=["acc_sensor"])["acc_sensor"]
         csv = tmp_path / "measured.csv"

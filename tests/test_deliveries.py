@@ -44,6 +44,7 @@ class Receiver:
 
         self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.url = f"http://127.0.0.1:{self.server.server_port}/hook"
+        self.ports = (self.server.server_port,)  # what BENCH_WEBHOOK_PORTS would list for it
         threading.Thread(target=self.server.serve_forever, daemon=True).start()
 
     def close(self):
@@ -100,7 +101,7 @@ def test_a_callback_is_claimed_only_once_its_subject_has_finished(factory, recei
     held = callback_of(factory, job.id)
     assert (held.status, held.sender_id) == ("sending", "a") and held.lease_until > utcnow()
 
-    assert delivery.deliver(factory, held, "a", SECRET, 1.0, allow_private=True)
+    assert delivery.deliver(factory, held, "a", SECRET, 1.0, allow_private=True, ports=hook.ports)
     done = callback_of(factory, job.id)
     assert (done.status, done.attempts, done.sender_id, done.lease_until) == ("delivered", 1, None, None)
     assert done.delivered_at is not None and hook.posts == 1
@@ -113,7 +114,7 @@ def test_a_failed_attempt_is_pending_again_and_the_last_one_gives_up(factory, re
     callback = finished_job_with_callback(factory, hook.url)
     assert delivery._claim(factory, callback.id, "a", utcnow())
     assert not delivery.deliver(factory, callback_of(factory, callback.subject_id), "a", SECRET, 30.0,
-                                allow_private=True)
+                                allow_private=True, ports=hook.ports)
     retried = callback_of(factory, callback.subject_id)
     assert (retried.status, retried.attempts, retried.last_error) == ("pending", 1, "HTTP 503")
     assert retried.next_attempt_at - utcnow() > timedelta(seconds=20)  # 30 s back-off
@@ -123,7 +124,8 @@ def test_a_failed_attempt_is_pending_again_and_the_last_one_gives_up(factory, re
         session.execute(update(Callback).where(Callback.id == callback.id)
                         .values(attempts=delivery.MAX_ATTEMPTS - 1, next_attempt_at=None))
     assert delivery._claim(factory, callback.id, "a", utcnow())
-    delivery.deliver(factory, callback_of(factory, callback.subject_id), "a", SECRET, 30.0, allow_private=True)
+    delivery.deliver(factory, callback_of(factory, callback.subject_id), "a", SECRET, 30.0, allow_private=True,
+                     ports=hook.ports)
     last = callback_of(factory, callback.subject_id)
     assert (last.status, last.attempts) == ("gave_up", delivery.MAX_ATTEMPTS) and last.gave_up_at is not None
     assert not delivery._claim(factory, callback.id, "a", utcnow())  # final
@@ -140,10 +142,10 @@ def test_a_dead_senders_delivery_is_rescued_and_its_late_outcome_not_recorded(fa
     assert delivery._claim(factory, callback.id, "alive", later)
 
     # The first sender wakes up and finishes its POST: the receiver got it, the row is not its own.
-    assert delivery.deliver(factory, callback, "dead", SECRET, 1.0, allow_private=True)
+    assert delivery.deliver(factory, callback, "dead", SECRET, 1.0, allow_private=True, ports=hook.ports)
     row = callback_of(factory, callback.subject_id)
     assert (row.status, row.sender_id, row.attempts) == ("sending", "alive", 0)
-    assert delivery.deliver(factory, row, "alive", SECRET, 1.0, allow_private=True)
+    assert delivery.deliver(factory, row, "alive", SECRET, 1.0, allow_private=True, ports=hook.ports)
     assert callback_of(factory, callback.subject_id).status == "delivered" and hook.posts == 2
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from sqlalchemy.engine import make_url
 
 from app.cli import build_parser
 from app.core.config import Settings
@@ -19,6 +20,30 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def compose() -> dict:
     return yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+
+
+def interpolate(value, environment: dict[str, str]):
+    """A compose file's values as ``docker compose`` interpolates them (the compose specification:
+    ``${VAR}``, ``${VAR:-default}``, ``${VAR-default}``, ``${VAR:?error}``, ``${VAR?error}``,
+    ``$$``); a required variable that is missing raises ValueError with its message."""
+    if isinstance(value, dict):
+        return {k: interpolate(v, environment) for k, v in value.items()}
+    if isinstance(value, list):
+        return [interpolate(v, environment) for v in value]
+    if not isinstance(value, str):
+        return value
+
+    def one(match: re.Match) -> str:
+        if match.group(0) == "$$":
+            return "$"
+        name, operator, argument = match.group("name"), match.group("op") or "", match.group("arg") or ""
+        present = environment.get(name)
+        unset = present is None or (operator.startswith(":") and present == "")
+        if operator.endswith("?") and unset:
+            raise ValueError(f"required variable {name} is missing a value: {argument}")
+        return argument if operator.endswith("-") and unset else (present or "")
+
+    return re.sub(r"\$\$|\$\{(?P<name>[A-Za-z_][A-Za-z0-9_]*)(?:(?P<op>:?[-?])(?P<arg>[^}]*))?\}", one, value)
 
 
 def dockerfile_instructions() -> list[tuple[str, str]]:
@@ -52,15 +77,32 @@ def test_compose_commands_are_real_cli_commands_and_variables_real_settings(comp
         assert args.command == {"api": "serve", "worker": "worker"}[name]
         if name == "api":
             assert args.no_workers and args.host == "0.0.0.0"
-        environment = service["environment"]
+        environment = interpolate(service["environment"], {"BENCH_DB_PASSWORD": "s3cret"})
         assert set(environment) <= fields, set(environment) - fields
         url = environment["BENCH_DATABASE_URL"]
-        assert url.startswith("postgresql+psycopg://bench:") and "@db:5432/bench" in url
+        assert url == "postgresql+psycopg://bench:s3cret@db:5432/bench"
         for key, value in environment.items():
-            value = re.sub(r"\$\{[A-Z_]+:-([^}]*)\}", r"\1", str(value))  # the compose defaults
-            Settings(**{key[len("BENCH_"):].lower(): value})  # each value is valid for its setting
+            Settings(**{key[len("BENCH_"):].lower(): str(value)})  # each value is valid for its setting
     db_env = compose["services"]["db"]["environment"]
     assert db_env["POSTGRES_USER"] == "bench" and db_env["POSTGRES_DB"] == "bench"
+
+
+def test_compose_requires_the_database_password_and_knows_none_of_its_own(compose):
+    """A default password would be everyone's who read the file: compose must refuse to start
+    without one, and the API and the database must get the same one."""
+    text = (ROOT / "docker-compose.yml").read_text()
+    references = re.findall(r"\$\{(\w*PASSWORD\w*)(:?[-?])?", text)
+    assert references and all(operator == ":?" for _, operator in references), references
+    for name in ("db", "api", "worker"):
+        with pytest.raises(ValueError, match="BENCH_DB_PASSWORD"):
+            interpolate(compose["services"][name]["environment"], {})
+        with pytest.raises(ValueError, match="BENCH_DB_PASSWORD"):
+            interpolate(compose["services"][name]["environment"], {"BENCH_DB_PASSWORD": ""})
+    given = {"BENCH_DB_PASSWORD": "9f1c2e"}
+    password = interpolate(compose["services"]["db"]["environment"], given)["POSTGRES_PASSWORD"]
+    for name in ("api", "worker"):
+        url = make_url(interpolate(compose["services"][name]["environment"], given)["BENCH_DATABASE_URL"])
+        assert url.password == password == "9f1c2e" and url.username == "bench"
 
 
 def test_the_image_installs_with_the_makefile_and_ships_the_migrations():

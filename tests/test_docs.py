@@ -2,6 +2,7 @@
 
 import doctest
 import importlib
+import json
 import re
 from pathlib import Path
 
@@ -24,6 +25,8 @@ def test_the_readme_lists_every_setting_and_no_other():
             assert documented[name] == f"`{str(default).lower()}`", name
         elif isinstance(default, (int, float)):
             assert float(documented[name].replace(" ", "")) == default, name
+        elif isinstance(default, list):  # a JSON list, as the variable is given
+            assert json.loads(documented[name].strip("`")) == default, name
         else:
             assert documented[name].strip("`") == default, name
 

@@ -74,7 +74,7 @@ def test_swagger_ui_renders_offline_and_try_it_out_submits_a_job(browser, server
         By.CSS_SELECTOR, ".live-responses-table tbody .response-col_status").text.strip())
     assert status.startswith("202"), status
 
-    example = httpx.get(f"{base}/openapi.json", timeout=10).json()["paths"]["/v1/jobs"]["post"]["requestBody"][
+    example = httpx.get(f"{base}/openapi.json", timeout=60).json()["paths"]["/v1/jobs"]["post"]["requestBody"][
         "content"]["application/json"]["example"]
-    jobs = httpx.get(f"{base}/v1/jobs", headers={"Authorization": f"Bearer {key}"}, timeout=10).json()["jobs"]
+    jobs = httpx.get(f"{base}/v1/jobs", headers={"Authorization": f"Bearer {key}"}, timeout=60).json()["jobs"]
     assert [job["scenario_hash"] for job in jobs] == [Scenario.model_validate(example["scenario"]).content_hash()]

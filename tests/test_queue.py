@@ -344,14 +344,19 @@ def test_every_migration_up_and_down_keeps_the_stored_results(database_url):
 
 
 def test_a_job_is_labelled_at_insert_and_stored_jobs_by_the_migration(database_url):
-    """The filter columns: a simulation's catalog bearing and where its defects are."""
+    """The filter columns: a simulation's catalog bearing and where its defects are.  Without a
+    designation the bearing is the default, the paper's, unless its geometry is its own (0013)."""
     from sqlalchemy import text
 
     upgrade(database_url, "0009")
     engine = make_engine(database_url)
     stored = {"a" * 32: ({"defects": [{"location": "inner"}], "bearing": {"designation": "6205"}}, ("6205", "inner")),
-              "b" * 32: ({"defects": [{"location": "outer"}, {"location": "ball"}], "bearing": {}}, (None, "mixed")),
-              "c" * 32: ({"defects": [], "bearing": {"designation": None}}, (None, "none"))}
+              "b" * 32: ({"defects": [{"location": "outer"}, {"location": "ball"}], "bearing": {}}, ("paper", "mixed")),
+              "c" * 32: ({"defects": [], "bearing": {"designation": None}}, ("paper", "none")),
+              "d" * 32: ({"defects": [], "bearing": {"designation": None, "n_balls": 8}}, (None, "none")),
+              "e" * 32: ({"defects": [], "bearing": {"designation": None, "n_balls": 9, "ball_diameter": 0.00794,
+                                                     "pitch_diameter": 0.03932, "contact_angle_deg": 0.0}},
+                         ("paper", "none"))}
     with engine.begin() as connection:
         for job_id, (args, _) in stored.items():
             connection.execute(text("INSERT INTO jobs (id, status, priority, args, input_hash, tags, attempts, "
@@ -370,4 +375,14 @@ def test_a_job_is_labelled_at_insert_and_stored_jobs_by_the_migration(database_u
                           "bearing": {"designation": "6205"}, "simulation": {"duration": 0.01}})
     job, _ = queue.insert(factory, "simulation", both)
     assert (job.bearing, job.defect) == ("6205", "outer")
+    for bearing, label in (({}, "paper"), ({"pitch_diameter": 0.04}, None), ({"designation": "paper", "n_balls": 8},
+                                                                            "paper")):
+        job, _ = queue.insert(factory, "simulation", load_scenario({"bearing": bearing, "simulation": {"duration": 0.01}}))
+        assert job.bearing == label, bearing
+    engine.dispose()
+    downgrade(database_url, "0012")  # 0013 takes its labels off again; 0010's stay
+    engine = make_engine(database_url)
+    with engine.connect() as connection:
+        labels = dict(connection.execute(text("SELECT id, bearing FROM jobs")).all())
+    assert (labels["a" * 32], labels["b" * 32], labels["e" * 32]) == ("6205", None, None)
     engine.dispose()

@@ -159,7 +159,7 @@ def bomb(declared: int, actual: int) -> bytes:
 
 def test_a_compressed_variable_cannot_decompress_beyond_its_declared_size(tmp_path, monkeypatch):
     path = tmp_path / "bomb.mat"
-    path.write_bytes(bomb(declared=10, actual=2_000_000))  # 16 MB of zeros in some 16 kB
+    path.write_bytes(bomb(declared=100, actual=2_000_000))  # 16 MB of zeros in some 16 kB
     assert path.stat().st_size < 100_000
     monkeypatch.setattr(scipy.io, "loadmat", lambda *a, **k: pytest.fail("scipy was given the variable"))
     for limit in (None, 10**9):  # its own size bounds it, with or without a values bound
@@ -367,7 +367,7 @@ def test_comment_lines_before_the_header(tmp_path):
 
 def test_a_ragged_line_is_named(tmp_path):
     path = tmp_path / "cut.csv"
-    path.write_text("time;acc\n0;1\n0.1;2\n0.2\n0.3;4\n")
+    path.write_text("time;acc\n0;1\n0.1;2\n0.2\n" + "".join(f"0.{i};4\n" for i in range(3, 30)))
     with pytest.raises(AnalysisError, match="line 4: got 1 columns instead of 2"):
         read_signal(path)
 
@@ -381,3 +381,20 @@ def test_a_latin1_header_and_a_byte_order_mark(tmp_path):
     marked.write_bytes("\ufefftime;acc\n".encode("utf-8") + rows.encode())
     signal = read_signal(marked, "acc")
     assert signal.fs == pytest.approx(10000) and np.allclose(signal.x, A, atol=1e-6)
+
+
+def test_a_parser_that_crashes_fails_the_read_not_the_process(tmp_path, monkeypatch):
+    """scipy's MAT v5 reader can die of a segmentation fault on a damaged file (the property tests
+    found one): the parse runs in a child process, and its death is the reader's error."""
+    import os
+    import signal
+
+    import app.analysis.readers as readers
+
+    path = tmp_path / "rig.mat"
+    scipy.io.savemat(path, {"acc": NOISE, "fs": 1000.0})
+    monkeypatch.setattr(readers, "_mat5_groups", lambda *args: os.kill(os.getpid(), signal.SIGSEGV))
+    with pytest.raises(AnalysisError, match=r"rig.mat: the MAT parser stopped \(exit code -11\)"):
+        read_signal(path)
+    monkeypatch.undo()
+    assert read_signal(path).x.size == NOISE.size  # this process lives on and reads it

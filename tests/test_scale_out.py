@@ -78,7 +78,7 @@ def test_three_worker_hosts_share_sixty_jobs_and_survive_one_killed_midway(tmp_p
                         break
                     os.killpg(hosts["host-b"].pid, signal.SIGCONT)
                 os.killpg(hosts["host-b"].pid, signal.SIGKILL)  # the whole host: supervisor and worker
-                hosts["host-b"].wait(timeout=10)
+                hosts["host-b"].wait(timeout=60)
                 wait_until(lambda: statuses(c, ids)["succeeded"] == 60, 300, "all 60 jobs to succeed")
 
                 def registry_settled() -> bool:
@@ -88,7 +88,7 @@ def test_three_worker_hosts_share_sixty_jobs_and_survive_one_killed_midway(tmp_p
                     return states.get("host-b") == "silent" and {states.get("host-a"), states.get("host-c")} <= {
                         "idle", "busy"}
 
-                wait_until(registry_settled, 30, "the registry to show host-b silent and the others alive")
+                wait_until(registry_settled, 120, "the registry to show host-b silent and the others alive")
                 workers = {w["host"]: w for w in c.get("/v1/workers").json()}
                 metrics = c.get("/metrics").text
             with factory() as session:

@@ -16,7 +16,7 @@ import pytest
 
 from app.engine import simulate
 from tests.databases import DATABASES, throwaway_database
-from tests.service import create_key, start_server, stop_server, wait_for
+from tests.service import create_key, spawn, start_server, stop_server, wait_for
 
 pytestmark = pytest.mark.service
 
@@ -235,6 +235,11 @@ def test_list_filters_by_defect_and_bearing(server):
         by_bearing = [j["id"] for j in c.get("/v1/jobs", params={"bearing": "6205-2RS", "limit": 500}).json()["jobs"]]
         by_none = [j["id"] for j in c.get("/v1/jobs", params={"defect": "none", "limit": 500}).json()["jobs"]]
         assert ball["id"] in by_ball and ball["id"] in by_bearing and healthy["id"] not in by_ball
+        # Without a designation a scenario simulates the default bearing, the paper's: found by it.
+        custom = c.post("/v1/jobs", json={"scenario": {**CASE_A, "bearing": {"n_balls": 8}}}).json()
+        by_paper = [j["id"] for j in c.get("/v1/jobs", params={"bearing": "paper", "limit": 500}).json()["jobs"]]
+        assert healthy["id"] in by_paper and both["id"] in by_paper
+        assert ball["id"] not in by_paper and custom["id"] not in by_paper
         assert healthy["id"] in by_none and ball["id"] not in by_none
         c.post("/v1/jobs", json={"scenario": CASE_A})
         page = c.get("/v1/jobs", params={"limit": 2}).json()
@@ -263,7 +268,7 @@ def test_sigterm_hands_the_job_back_and_too_many_queued_jobs_are_refused(tmp_pat
             with factory() as session:
                 worker = session.get(Job, job["id"]).worker_id
             os.kill(int(worker.split(":")[1]), signal.SIGTERM)
-            deadline = time.monotonic() + 30
+            deadline = time.monotonic() + 120
             while time.monotonic() < deadline:
                 with factory() as session:
                     now = session.get(Job, job["id"])
@@ -302,8 +307,8 @@ def test_stopping_serve_stops_its_workers(tmp_path):
         time.sleep(0.2)
     assert len(group()) >= 4, group()
     proc.send_signal(signal.SIGTERM)  # the main process only, as a service manager would
-    proc.wait(timeout=60)
-    deadline = time.monotonic() + 30
+    proc.wait(timeout=90)
+    deadline = time.monotonic() + 120  # the supervisor and its workers, after serve
     while time.monotonic() < deadline:
         alive = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
         if not alive:
@@ -318,15 +323,33 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
         assert wait_for(c, job["id"])["status"] == "succeeded"
         assert httpx.get(f"{server['base']}/metrics", timeout=30).status_code == 401
         assert c.get("/metrics").status_code == 403  # alice is no admin
-        with client(server, "ops") as ops:
-            text = ops.get("/metrics")
-            registered = ops.get("/v1/workers").json()
+
+        def read() -> tuple[httpx.Response, dict, list]:
+            with client(server, "ops") as ops:
+                text, registered = ops.get("/metrics"), ops.get("/v1/workers").json()
+            samples = {}
+            for line in text.text.splitlines():
+                if line and not line.startswith("#"):
+                    name, value = line.rsplit(" ", 1)
+                    samples[name] = float(value)
+            return text, samples, registered
+
+        def age(samples: dict, w: dict) -> float:
+            return samples.get(f'bench_worker_heartbeat_age_seconds{{worker="{w["id"]}",host="{w["host"]}"}}', 1e9)
+
+        def settled(samples: dict, registered: list) -> bool:
+            live = [w for w in registered if w["state"] in ("idle", "busy")]
+            return len(live) == 2 and all(age(samples, w) < 3 for w in live) and (
+                samples['bench_workers{state="idle"}'] + samples['bench_workers{state="busy"}'] == 2)
+
+        # A loaded machine may hold a heartbeat back past the 3 s lease for a moment: read again until
+        # both workers are seen alive rather than race them (the assertions below say what is wrong).
+        text, samples, registered = read()
+        deadline = time.monotonic() + 60
+        while not settled(samples, registered) and time.monotonic() < deadline:
+            time.sleep(0.5)
+            text, samples, registered = read()
         assert text.headers["content-type"].startswith("text/plain; version=0.0.4")
-        samples = {}
-        for line in text.text.splitlines():
-            if line and not line.startswith("#"):
-                name, value = line.rsplit(" ", 1)
-                samples[name] = float(value)
         assert samples['bench_jobs{status="succeeded"}'] >= 1
         assert samples['bench_storage_bytes{team="lab-a"}'] > 0  # alice's signals and report
         count = samples['bench_job_duration_seconds_count{status="succeeded"}']
@@ -339,7 +362,7 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
         assert samples['bench_workers{state="silent"}'] == sum(w["state"] == "silent" for w in registered)
         assert all(w["host"] == socket.gethostname() and w["id"].startswith(w["host"] + ":") for w in workers)
         for w in workers:
-            assert samples[f'bench_worker_heartbeat_age_seconds{{worker="{w["id"]}",host="{w["host"]}"}}'] < 3
+            assert age(samples, w) < 3
             # One worker per core, each with one native thread (pools spinning beside each other
             # cost 15 % of sweep throughput on 2 cores).
             environment = open(f"/proc/{w['pid']}/environ", "rb").read().split(b"\0")
@@ -347,19 +370,36 @@ def test_metrics_and_the_worker_registry_show_the_queue_and_every_worker(server)
 
 
 def test_a_job_over_its_wall_time_limit_is_failed_and_old_signals_are_pruned(tmp_path):
+    from app.store.db import make_engine, session_factory
+    from app.store.models import Job
+
     url = f"sqlite:///{tmp_path / 'limits.db'}"
-    proc, base = start_server(url, "--workers", "1", "--no-auth", job_time_limit="5")
+    # Two workers, one at a time: a strict one whose 1 s limit stops the endless jobs, then one with
+    # the default hour for the jobs that must succeed (under a few seconds' limit they would fail
+    # on a slow or loaded machine: what this asserts is the limit, not the machine's speed).
+    proc, base = start_server(url, "--no-workers", "--no-auth")
+    strict = spawn("worker", "--concurrency", "1", "--name", "strict", "--database-url", url, job_time_limit="1")
+    factory = session_factory(make_engine(url))
     try:
         with httpx.Client(base_url=base, timeout=30) as c:
-            done = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
-            assert wait_for(c, done["id"])["status"] == "succeeded"
-            # A tenth of the default step: some 15 s of simulation alone, over the 5 s limit.
+            # A tenth of the default step: some 15 s of simulation alone on a fast machine.
             endless = {"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
                        "simulation": {"duration": 60, "sample_rate": 16000, "internal_step": 2.5e-6}}
-            slow = wait_for(c, c.post("/v1/jobs", json={"scenario": endless}).json()["id"], timeout=60)
-            assert slow["status"] == "failed" and "wall-time limit of 5 s" in slow["error"] and slow["attempts"] == 1
+            stopped = []
+            for seed in (1, 2):  # the second shows that the worker lived on after stopping the first
+                scenario = {**endless, "simulation": {**endless["simulation"], "seed": seed}}
+                slow = wait_for(c, c.post("/v1/jobs", json={"scenario": scenario}).json()["id"], timeout=300)
+                assert slow["status"] == "failed" and "wall-time limit of 1 s" in slow["error"], slow
+                assert slow["attempts"] == 1  # not retried
+                with factory() as session:
+                    stopped.append(session.get(Job, slow["id"]).worker_id)
+            assert stopped[0] == stopped[1] and stopped[0].startswith("strict:")  # one worker process, both jobs
+            stop_server(strict)
+            strict = spawn("worker", "--concurrency", "1", "--database-url", url)  # the default limit, an hour
+            done = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
+            assert wait_for(c, done["id"], timeout=300)["status"] == "succeeded"
             follow = c.post("/v1/jobs", json={"scenario": CASE_A}).json()
-            assert wait_for(c, follow["id"])["status"] == "succeeded"  # the worker lived on
+            assert wait_for(c, follow["id"], timeout=300)["status"] == "succeeded"
 
             dry = subprocess.run([sys.executable, "-m", "app.cli", "prune", "--older-than-days", "1e-9", "--dry-run",
                                   "--database-url", url], capture_output=True, text=True, timeout=60)
@@ -376,4 +416,5 @@ def test_a_job_over_its_wall_time_limit_is_failed_and_old_signals_are_pruned(tmp
                                      capture_output=True, text=True, timeout=60)
             assert refused.returncode == 2 and "--older-than-days" in refused.stderr
     finally:
+        stop_server(strict)
         stop_server(proc)

@@ -38,6 +38,18 @@ def wait_sweep(c: httpx.Client, sweep_id: str, timeout: float = 300) -> dict:
     pytest.fail(f"sweep {sweep_id} unfinished after {timeout} s: {view}")
 
 
+def wait_report(c: httpx.Client, sweep_id: str, timeout: float = 300) -> httpx.Response:
+    """The sweep's report: 202 with its rendering job until it is ready."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        answer = c.get(f"/v1/sweeps/{sweep_id}/report.pdf")
+        if answer.status_code != 202:
+            return answer
+        assert answer.json()["kind"] == "sweep_report" and answer.headers["location"] == f"/v1/jobs/{answer.json()['id']}"
+        time.sleep(0.3)
+    pytest.fail(f"the report of sweep {sweep_id} was not ready after {timeout} s")
+
+
 def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base, tmp_path):
     with httpx.Client(base_url=base, timeout=60) as c:
         created = c.post("/v1/sweeps", json=SWEEP)
@@ -59,7 +71,7 @@ def test_a_factorial_sweep_runs_its_nine_members_into_a_labelled_dataset(base, t
         npz = c.get(f"/v1/sweeps/{view['id']}/dataset", params={"format": "npz"})
         assert c.get(f"/v1/sweeps/{view['id']}/dataset", params={"channels": "nope"}).status_code == 422
         one = c.get(f"/v1/jobs/{members[4]['job']['id']}/signals", params={"channels": "acc_sensor"})
-        report = c.get(f"/v1/sweeps/{view['id']}/report.pdf")
+        report = wait_report(c, view["id"])
         summaries = [c.get(f"/v1/jobs/{m['job']['id']}/result").json() for m in members]
         diagnosed = [s["analysis"]["diagnosis"]["label"] for s in summaries if "analysis" in s]
         assert report.status_code == 200 and report.content.startswith(b"%PDF")

@@ -2,6 +2,7 @@
 the receiver is down, and a job that never waits for any of it."""
 
 import json
+import socket
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -68,19 +69,33 @@ class Receiver:
         return messages
 
 
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct free loopback ports (held together while chosen, so none is given twice)."""
+    sockets = [socket.socket() for _ in range(n)]
+    try:
+        for s in sockets:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
 @pytest.fixture(scope="module")
 def service(tmp_path_factory):
     url = f"sqlite:///{tmp_path_factory.mktemp('webhooks') / 'bench.db'}"
-    # The receivers here listen on loopback, which a lab's server refuses unless told otherwise.
+    # The receivers here listen on loopback and on ports other than 80 and 443, which a lab's
+    # server refuses unless told otherwise: the ports are chosen now, for the server to allow.
+    ports = free_ports(8)
     proc, base = start_server(url, "--workers", "1", "--no-auth", webhook_secret=SECRET, webhook_retry_seconds="0.5",
-                              webhook_allow_private="1")
-    yield base, url
+                              webhook_allow_private="1", webhook_ports=json.dumps(ports))
+    yield base, url, iter(ports)
     stop_server(proc)
 
 
 def test_a_finished_job_and_a_finished_sweep_are_each_announced_once_and_signed(service):
-    base, _ = service
-    receiver = Receiver(free_port())
+    base, _, ports = service
+    receiver = Receiver(next(ports))
     hook = f"http://127.0.0.1:{receiver.server.server_port}/bench"
     try:
         with httpx.Client(base_url=base, timeout=60) as c:
@@ -100,8 +115,8 @@ def test_a_finished_job_and_a_finished_sweep_are_each_announced_once_and_signed(
 
 
 def test_a_receiver_that_is_down_is_retried_and_the_job_does_not_wait_for_it(service):
-    base, url = service
-    port = free_port()  # nothing listens here yet
+    base, url, ports = service
+    port = next(ports)  # nothing listens here yet
     with httpx.Client(base_url=base, timeout=60) as c:
         job = c.post("/v1/jobs", json={"scenario": {**SHORT, "simulation": {**SHORT["simulation"], "seed": 5}},
                                        "callback_url": f"http://127.0.0.1:{port}/down"}).json()
@@ -157,9 +172,9 @@ class SlowReceiver(Receiver):
 
 
 def test_a_slow_receiver_delays_nobody_else_and_a_large_answer_is_not_read(service):
-    base, url = service
-    slow, quick = SlowReceiver(free_port()), Receiver(free_port())
-    big = SlowReceiver(free_port(), answer=bytes(400 * 65536))  # 26 MB, if anyone read it
+    base, url, ports = service
+    slow, quick = SlowReceiver(next(ports)), Receiver(next(ports))
+    big = SlowReceiver(next(ports), answer=bytes(400 * 65536))  # 26 MB, if anyone read it
     big.release.set()
     factory = session_factory(make_engine(url))
     try:
@@ -203,20 +218,67 @@ def test_callbacks_to_internal_addresses_are_refused(tmp_path):
         with httpx.Client(base_url=base, timeout=60) as c:
             for hook in ("http://127.0.0.1:5432/", "http://169.254.169.254/latest/meta-data", "http://[::1]/",
                          "http://2130706433/", "http://10.1.2.3/", "http://localhost:8000/", "http://0.0.0.0/",
-                         "http://[::ffff:127.0.0.1]/", "ftp://example.org/", "http://user:pw@example.org/"):
+                         "http://[::ffff:127.0.0.1]/", "ftp://example.org/", "http://user:pw@example.org/",
+                         # IPv6 forms that stand for an IPv4 address, judged by it: 6to4 of loopback and
+                         # of the metadata service, NAT64, IPv4-compatible, Teredo (client 127.0.0.1).
+                         "http://[2002:7f00:1::]/", "http://[2002:a9fe:a9fe::]/", "http://[64:ff9b::7f00:1]/",
+                         "http://[64:ff9b::a9fe:a9fe]/", "http://[::127.0.0.1]/", "http://[2001:0:808:808::80ff:fffe]/",
+                         # A public address, but not a callback port (only 80 and 443 by default).
+                         "http://93.184.215.14:22/", "https://93.184.215.14:6379/", "http://93.184.215.14:0/"):
                 refused = c.post("/v1/jobs", json={"scenario": SHORT, "callback_url": hook})
                 assert refused.status_code == 422, hook
                 assert refused.json()["errors"][0]["field"] == "callback_url", hook
+            assert "port 22 is not a callback port" in c.post("/v1/jobs", json={
+                "scenario": SHORT, "callback_url": "http://93.184.215.14:22/"}).json()["errors"][0]["message"]
             assert c.get("/v1/jobs").json()["jobs"] == []
     finally:
         stop_server(proc)
-    # At connect time too: a name that resolves to loopback by then is not connected to.
+    # At connect time too: a name that resolves to loopback by then is not connected to, nor a
+    # port outside the allowed ones.
     receiver = Receiver(free_port())
+    port = receiver.server.server_port
     try:
-        with httpx.Client(transport=CheckedTransport(5.0)) as client, pytest.raises(httpx.ConnectError) as refused:
-            client.post(f"http://localhost:{receiver.server.server_port}/x", content=b"{}")
+        with httpx.Client(transport=CheckedTransport(5.0, ports=(port,))) as client, \
+                pytest.raises(httpx.ConnectError) as refused:
+            client.post(f"http://localhost:{port}/x", content=b"{}")
         assert "loopback" in str(refused.value) and receiver.received == []
-        with httpx.Client(transport=CheckedTransport(5.0, allow_private=True)) as client:
-            assert client.post(f"http://localhost:{receiver.server.server_port}/x", content=b"{}").status_code == 204
+        with httpx.Client(transport=CheckedTransport(5.0, allow_private=True)) as client, \
+                pytest.raises(httpx.ConnectError, match="not a callback port"):
+            client.post(f"http://localhost:{port}/x", content=b"{}")
+        with httpx.Client(transport=CheckedTransport(5.0, allow_private=True, ports=(port,))) as client:
+            assert client.post(f"http://localhost:{port}/x", content=b"{}").status_code == 204
+    finally:
+        receiver.close()
+
+
+def test_allowing_private_addresses_opens_loopback_but_never_metadata_or_unspecified_ones(service):
+    """BENCH_WEBHOOK_ALLOW_PRIVATE=1 (the module's server): a receiver on loopback on an allowed
+    port is accepted; the metadata service, 0.0.0.0 (which reaches this host's own services),
+    link-local, multicast and reserved addresses, in any form, and other ports are not."""
+    from app.webhooks.addresses import CheckedTransport
+
+    base, _, ports = service
+    allowed = next(ports)
+    receiver = Receiver(allowed)
+    try:
+        with httpx.Client(base_url=base, timeout=60) as c:
+            before = len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"])
+            for hook in ("http://169.254.169.254/latest/meta-data", "http://[fd00:ec2::254]/", "http://0.0.0.0/",
+                         f"http://0.0.0.0:{allowed}/", f"http://[::]:{allowed}/", "http://[fe80::1]/",
+                         "http://224.0.0.1/", "http://240.0.0.1/", "http://[2002:a9fe:a9fe::]/",
+                         "http://[::ffff:169.254.169.254]/", "http://100.100.100.200/", "http://127.0.0.1:25/"):
+                refused = c.post("/v1/jobs", json={"scenario": SHORT, "callback_url": hook})
+                assert refused.status_code == 422, hook
+                assert refused.json()["errors"][0]["field"] == "callback_url", hook
+            assert len(c.get("/v1/jobs", params={"limit": 500}).json()["jobs"]) == before  # nothing was queued
+            accepted = c.post("/v1/jobs", json={"scenario": SHORT, "report": False,
+                                                "callback_url": f"http://127.0.0.1:{allowed}/ok"})
+            assert accepted.status_code == 202
+            assert [m["data"]["id"] for m in receiver.wait(1)] == [accepted.json()["id"]]
+        # The sender, which checks again: 0.0.0.0 would connect to this very host.
+        with httpx.Client(transport=CheckedTransport(5.0, allow_private=True, ports=(allowed,))) as client, \
+                pytest.raises(httpx.ConnectError, match="unspecified"):
+            client.post(f"http://0.0.0.0:{allowed}/x", content=b"{}")
+        assert len(receiver.received) == 1
     finally:
         receiver.close()

@@ -1,5 +1,5 @@
 """Dependencies of the routes: the session factory, the caller's identity, the server's settings,
-the JSON body, the job filters of listings and datasets.
+the JSON body, the job filters of listings and datasets, the channel selection of downloads.
 
 A route takes them as ``FactoryDep``, ``CallerDep`` and ``SettingsDep`` (``Annotated``
 dependencies, as in FastAPI's full-stack template), so that a test replaces any of them with
@@ -8,7 +8,9 @@ read once, not from the environment at every request."""
 
 from __future__ import annotations
 
+import asyncio
 import json
+import logging
 import re
 import tempfile
 from dataclasses import dataclass
@@ -18,6 +20,7 @@ from fastapi import Depends, Header, Query, Request
 from sqlalchemy import true
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.api.connections import body_deadline
 from app.api.problems import Problem
 from app.auth.keys import find_key
 from app.core.config import Settings
@@ -27,6 +30,7 @@ from app.scenario.catalog import lookup_bearing
 from app.webhooks.addresses import url_refusal
 
 Factory = sessionmaker[Session]
+log = logging.getLogger("bench.api")
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,12 @@ def get_app_settings(request: Request) -> Settings:
 
 def get_caller(request: Request, authorization: str | None = Header(None)) -> Caller:
     if not request.app.state.auth:
+        if authorization and not request.app.state.warned_ignored_key:
+            # Answered as the local user all the same, but said once: a script that sends a key
+            # (perhaps a bogus one) to a server without keys would otherwise never learn it is ignored.
+            request.app.state.warned_ignored_key = True
+            log.warning("a request carries an Authorization header, which this server ignores: it runs without API "
+                        "keys (bench serve --no-auth) and answers every caller as the local admin")
         return LOCAL_USER
     if not authorization or not authorization.lower().startswith("bearer "):
         raise Problem(401, "an API key is required: Authorization: Bearer <key> (bench keys create NAME)",
@@ -94,12 +104,25 @@ async def read_body(request: Request, limit: int) -> bytes:
     # at its limit leaves nothing behind in the API's heap (thousands of small freed chunks are not
     # given back to the system; one buffer or file is).
     size = 0
+    settings: Settings = request.app.state.settings
+    loop = asyncio.get_running_loop()
+    started = loop.time()
     with tempfile.SpooledTemporaryFile(max_size=SPOOL_BYTES) as spool:
-        async for chunk in request.stream():
-            size += len(chunk)
-            if size > limit:
-                raise Problem(413, f"the request has more than {limit} bytes, the limit")
-            spool.write(chunk)
+        try:
+            # A body that stops coming (or trickles below BENCH_BODY_MIN_RATE) is answered 408 at its
+            # deadline, which each chunk moves on: a slow client would hold the connection and the spool.
+            async with asyncio.timeout_at(body_deadline(started, 0, settings.body_timeout,
+                                                        settings.body_min_rate)) as deadline:
+                async for chunk in request.stream():
+                    size += len(chunk)
+                    if size > limit:
+                        raise Problem(413, f"the request has more than {limit} bytes, the limit")
+                    spool.write(chunk)
+                    deadline.reschedule(body_deadline(started, size, settings.body_timeout, settings.body_min_rate))
+        except TimeoutError:
+            raise Problem(408, f"the request body stopped arriving: {size} bytes in {loop.time() - started:.0f} s; a "
+                               f"body has {settings.body_timeout:g} s plus 1 s per {settings.body_min_rate:g} bytes",
+                          headers={"Connection": "close"}) from None
         spool.seek(0)
         return spool.read()
 
@@ -173,9 +196,20 @@ def admit(factory: Factory, caller: Caller, settings: Settings, jobs: int, prior
                            f"{settings.max_queued_per_key}", headers={"Retry-After": "10"})
 
 
+def admit_upload(factory: Factory, caller: Caller, settings: Settings, size: int) -> None:
+    """Refuse an upload of ``size`` bytes that would take the caller's team past
+    BENCH_MAX_TEAM_UPLOAD_BYTES (413): what its unfinished jobs' uploads hold, and this one."""
+    held = queue.held_uploads(factory, caller.team)
+    if held + size > settings.max_team_upload_bytes:
+        raise Problem(413, f"this team's unfinished jobs hold {held} bytes of uploads; with this one's {size} they "
+                           f"would pass the team's quota of {settings.max_team_upload_bytes} bytes (an upload is "
+                           f"dropped once its job has finished: wait for them, or cancel some)")
+
+
 def check_callback(callback_url: str | None, settings: Settings) -> None:
     """Refuse a callback URL this server will not call (422): callbacks are off without a secret,
-    and go to public addresses only (resolved now, and again when sent; docs/security.md).  It
+    and go to public addresses only (resolved now, and again when sent; docs/security.md) on the
+    ports of BENCH_WEBHOOK_PORTS.  It
     resolves a name: call it off the event loop."""
     if not callback_url:
         return
@@ -183,9 +217,32 @@ def check_callback(callback_url: str | None, settings: Settings) -> None:
     if not settings.webhook_secret:
         message = "this server signs no webhooks (BENCH_WEBHOOK_SECRET is unset): callbacks are off"
     else:
-        message = url_refusal(callback_url, settings.webhook_allow_private)
+        message = url_refusal(callback_url, settings.webhook_allow_private, settings.webhook_ports)
     if message:
         raise Problem.field("callback_url", message)
+
+
+# A signals file holds at most 25 channels and two per ball (up to 64 balls): 153, and ``time``.
+# A longer list repeats names or asks for ones no file has; each name costs a read of its entry.
+MAX_CHANNELS = 200
+
+
+def channel_selection(channels: str | None = Query(
+        None, description=f"comma-separated channel names (at most {MAX_CHANNELS}; repeats are dropped); "
+        "default: every channel")) -> list[str] | None:
+    """The ``channels`` query parameter as a list of distinct names in the given order, without
+    ``time`` (which every download has); None: every channel.  More than MAX_CHANNELS names,
+    repeats counted, is a 422 naming ``channels``: the cost of a download is bounded before any
+    entry is read."""
+    if not channels:
+        return None
+    names = [c for c in channels.split(",") if c]
+    if len(names) > MAX_CHANNELS:
+        raise Problem.field("channels", f"{len(names)} names; at most {MAX_CHANNELS} may be asked for")
+    return [c for c in dict.fromkeys(names) if c != "time"]
+
+
+ChannelsDep = Annotated[list[str] | None, Depends(channel_selection)]
 
 
 class JobFilter:
@@ -197,7 +254,8 @@ class JobFilter:
                                             description="where a simulation's defects are: outer, inner or ball "
                                             "(every defect there), none (a healthy bearing), mixed (several "
                                             "locations)"),
-                 bearing: str | None = Query(None, max_length=50, description="catalog designation")):
+                 bearing: str | None = Query(None, max_length=50, description="catalog designation; paper also "
+                                             "finds scenarios without one, whose default bearing is the paper's")):
         self.tag, self.defect, self.bearing = tag, defect, bearing
         designation = None
         if bearing:

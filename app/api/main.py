@@ -70,6 +70,7 @@ def create_app(database_url: str, auth: bool = True, migrate: bool = True,
                                      "reports. Every body, parameter and error is described here; the scenario's "
                                      "fields with their units and bounds are in the Scenario schema.")
     app.state.auth = auth
+    app.state.warned_ignored_key = False  # deps.get_caller: said once per server
     app.state.settings = settings or get_settings()
     app.add_middleware(RequestLog)
     if allowed_hosts:

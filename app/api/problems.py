@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
-from fastapi import Request
+import logging
+
+from fastapi import Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field, ValidationError
 from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException
+from starlette.requests import ClientDisconnect
 
 from app.scenario.errors import error_location, field_path
 
+log = logging.getLogger("bench.api")
 MEDIA_TYPE = "application/problem+json"
 TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
-          406: "Not acceptable", 409: "Conflict", 410: "Gone", 413: "Payload too large", 415: "Unsupported media type",
-          422: "Unprocessable content", 429: "Too many requests", 500: "Internal server error",
-          503: "Service unavailable"}
+          406: "Not acceptable", 408: "Request timeout", 409: "Conflict", 410: "Gone", 413: "Payload too large",
+          415: "Unsupported media type", 422: "Unprocessable content", 429: "Too many requests",
+          500: "Internal server error", 503: "Service unavailable"}
 
 
 class FieldError(BaseModel):
@@ -32,6 +36,9 @@ class ProblemDocument(BaseModel):
     detail: str = Field(description="what is wrong, in one line")
     instance: str = Field(description="the request path")
     errors: list[FieldError] | None = Field(None, description="one entry per invalid field (400, 422)")
+
+
+CLIENT_CLOSED_REQUEST = 499  # what the request log says of a request whose client hung up before it was read
 
 
 def documented(*statuses: int) -> dict:
@@ -125,6 +132,15 @@ def install(app) -> None:
         # request's fault, and nothing was changed.
         return problem_response(400, "a parameter holds a value the database cannot take (a NUL character?)",
                                 request.url.path)
+
+    @app.exception_handler(ClientDisconnect)
+    async def _client_gone(request: Request, exc: ClientDisconnect):
+        # The client hung up (or its connection was cut at a deadline, api/connections.py) before
+        # its request was read: nobody is left to answer, and it is no error of the server's.  One
+        # line, not a traceback; the request line says 499 (nginx's "client closed request").
+        log.info("client disconnected before its request was read: %s %s", request.method, request.url.path,
+                 extra={"client": request.client.host if request.client else None})
+        return Response(status_code=CLIENT_CLOSED_REQUEST)
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):

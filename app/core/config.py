@@ -1,6 +1,7 @@
 """Settings read from the environment (prefix ``BENCH_``), with the defaults a lab would expect."""
 
 from functools import lru_cache
+from typing import Annotated
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -33,6 +34,16 @@ class Settings(BaseSettings):
     max_upload_values: int = Field(
         20_000_000, gt=0, description="Most values (all columns) a measured-signal upload may hold once decompressed "
         "(422 above), checked before it is decompressed or parsed.")
+    max_upload_entries: int = Field(
+        1024, gt=0, description="Most entries an upload may declare: NPZ arrays, MAT variables or HDF5 objects, WAV "
+        "chunks (422 above).")
+    max_upload_columns: int = Field(
+        256, gt=0, description="Most columns of a delimited-text upload, or channels of a WAV upload (422 above).")
+    max_upload_line_bytes: int = Field(
+        65536, gt=0, description="Longest line of a delimited-text upload, bytes (422 above).")
+    max_team_upload_bytes: int = Field(
+        1_000_000_000, gt=0, description="Uploads one team's unfinished jobs may hold in all, bytes (413 above); a "
+        "job's upload is dropped once it has finished.")
     max_queued_per_key: int = Field(10_000, gt=0, description="Queued jobs one API key may have (429 above).")
     max_sweep_members: int = Field(10_000, gt=0, description="Members (jobs) one sweep may create.")
     max_user_priority: int = Field(10, ge=-100, le=100, description="Highest job priority a key that is not an "
@@ -52,10 +63,32 @@ class Settings(BaseSettings):
     allowed_hosts: list[str] | None = Field(
         None, description="Host names the API answers (a JSON list, e.g. [\"bench.lab.example\"]); unset: the "
         "loopback names on a loopback address, any elsewhere.")
+    header_timeout: float = Field(
+        10.0, gt=0, description="Seconds a connection has to send a request's complete headers, from its opening or "
+        "from the previous response; it is closed otherwise.")
+    body_timeout: float = Field(
+        30.0, gt=0, description="Seconds a request body has to arrive, plus one per BENCH_BODY_MIN_RATE bytes it "
+        "brings; a body slower than that is answered 408 and its connection closed.")
+    body_min_rate: float = Field(
+        10_000.0, gt=0, description="Bytes per second below which a request body is cut at last (see "
+        "BENCH_BODY_TIMEOUT): one that keeps coming at this rate never is.")
+    max_connections: int = Field(
+        500, gt=0, description="Connections the API holds at once; a request on one opened above it is answered 503.")
+    max_connections_per_client: int = Field(
+        100, ge=0, description="Connections one client address may hold at once; a request on one opened above it "
+        "is answered 503. 0: no cap (behind a reverse proxy every connection comes from the proxy).")
+    max_dataset_bytes: int = Field(
+        1_000_000_000, gt=0, description="Stored signals a dataset of jobs (GET /v1/datasets) may read, bytes; "
+        "a larger one is refused with 422 (narrow the filters).")
     metrics_public: bool = Field(False, description="Serve /metrics without a key (it names hosts and counts "
                                  "every team's jobs: an admin key is needed otherwise).")
-    webhook_allow_private: bool = Field(False, description="Allow callback URLs on loopback, private and link-local "
-                                        "addresses (tests, a lab's own receiver); they are refused otherwise.")
+    webhook_allow_private: bool = Field(False, description="Allow callback URLs on loopback and private (10/8, "
+                                        "172.16/12, 192.168/16, fc00::/7) addresses (tests, a lab's own receiver); "
+                                        "metadata, link-local, unspecified, multicast and reserved addresses stay "
+                                        "refused.")
+    webhook_ports: list[Annotated[int, Field(ge=1, le=65535)]] = Field(
+        [80, 443], min_length=1, description="The ports a callback URL may name (a JSON list, e.g. [443, 8443]); "
+        "any other is refused with 422.")
     log_format: str = Field("text", pattern="^(text|json)$", description="Log lines as text or as JSON objects.")
     log_level: str = Field("INFO", pattern="^(DEBUG|INFO|WARNING|ERROR)$", description="Log level.")
 

@@ -8,6 +8,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from app.analysis.structure import ReadLimits
 from app.analysis.units import spelled_unit
 from app.jobs.measured import FORMATS, read_upload
 from app.scenario.transmission import MAX_MODES
@@ -43,11 +44,11 @@ def request_json(request: CalibrationRequest) -> str:
     return json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))
 
 
-def read_recording(content: bytes, request: CalibrationRequest, max_values: int | None):
+def read_recording(content: bytes, request: CalibrationRequest, limits: ReadLimits | None):
     """The upload as a :class:`app.twin.conditions.Recording` (raises AnalysisError, ChannelError
     for a file that cannot be read, CalibrationError for a condition or speed that cannot be
     used)."""
     from app.twin.manifest import recording_of
 
-    return recording_of(read_upload(content, request, max_values), speed_hz=request.speed_hz, unit=request.unit,
+    return recording_of(read_upload(content, request, limits), speed_hz=request.speed_hz, unit=request.unit,
                         defects=request.defects(), name=request.name or "upload")

@@ -20,6 +20,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from app.scenario.catalog import BEARING_CATALOG
 from app.store.db import DATABASE_UNAVAILABLE
 
 
@@ -101,18 +102,34 @@ def kind_of(name: str) -> JobKind:
         raise KeyError(f"no job kind {name!r} (known: {', '.join(sorted(KINDS))})") from None
 
 
+def bearing_label(bearing) -> str | None:
+    """The catalog designation a scenario's bearing is filtered by: its ``designation`` if it
+    gives one (explicit fields beside it override the catalog's, as in the scenario); without
+    one, ``paper`` where its geometry is the default, which is the paper's bearing (a scenario
+    ``{}`` simulates it); None for a geometry of its own.  Migration 0013 labels stored jobs
+    alike."""
+    if bearing.designation is not None:
+        return bearing.designation
+    paper = BEARING_CATALOG["paper"]
+    geometry = (bearing.n_balls, bearing.ball_diameter, bearing.pitch_diameter, bearing.contact_angle_deg)
+    return paper.designation if geometry == (paper.n_balls, paper.ball_diameter, paper.pitch_diameter,
+                                             paper.contact_angle_deg) else None
+
+
 def simulation_labels(scenario) -> dict[str, str | None]:
-    """A scenario's catalog bearing and the location of its defects: outer, inner or ball where
-    every defect is there, none without defects, mixed otherwise."""
+    """A scenario's catalog bearing (:func:`bearing_label`) and the location of its defects:
+    outer, inner or ball where every defect is there, none without defects, mixed otherwise."""
     locations = {d.location for d in scenario.defects}
     defect = "none" if not locations else (locations.pop() if len(locations) == 1 else "mixed")
-    return {"bearing": scenario.bearing.designation, "defect": defect}
+    return {"bearing": bearing_label(scenario.bearing), "defect": defect}
 
 
 def _register_builtin() -> None:
     from app.jobs.calibration import CalibrationRequest
     from app.jobs.calibration import request_json as calibration_json
     from app.jobs.measured import AnalysisRequest, request_json
+    from app.jobs.sweeps import SweepJob
+    from app.jobs.sweeps import request_json as sweep_json
     from app.scenario.models import Scenario
 
     register(JobKind("simulation", Scenario, "app.jobs.handlers.simulation:run",
@@ -121,6 +138,8 @@ def _register_builtin() -> None:
     register(JobKind("analysis", AnalysisRequest, "app.jobs.handlers.analysis:run", serialize=request_json))
     register(JobKind("calibration", CalibrationRequest, "app.jobs.handlers.calibration:run",
                      serialize=calibration_json))
+    register(JobKind("sweep_fill", SweepJob, "app.jobs.handlers.sweeps:fill", serialize=sweep_json))
+    register(JobKind("sweep_report", SweepJob, "app.jobs.handlers.sweeps:report", serialize=sweep_json))
 
 
 _register_builtin()

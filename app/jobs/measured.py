@@ -6,11 +6,15 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.analysis.analyze import AnalysisError
+from app.analysis.structure import ReadLimits, Structure
 from app.analysis.units import DEFAULT_UNIT, Unit, spelled_unit
 
 FORMATS = ("csv", "tsv", "txt", "dat", "npz", "wav", "mat")
@@ -88,19 +92,64 @@ class AnalysisRequest(BaseModel):
         return custom_bearing(self.n_balls, self.ball_diameter, self.pitch_diameter, self.contact_angle_deg or 0.0)
 
 
-def read_upload(content: bytes, request, max_values: int | None):
-    """The uploaded signal of a request with ``format``, ``channel`` and ``sample_rate`` (an
-    analysis' or a calibration's); raises AnalysisError for a file that cannot be read, or that
-    holds more than ``max_values`` values."""
-    from app.analysis.readers import read_signal
+class UploadRefusal(AnalysisError):
+    """An upload its structure shows cannot be used with its parameters; ``field`` names the
+    parameter (sample_rate, speed_hz) or the body."""
 
+    def __init__(self, message: str, field: str = "body"):
+        super().__init__(message)
+        self.field = field
+
+
+def upload_limits(settings) -> ReadLimits:
+    """What an upload may declare, from the service's settings (BENCH_MAX_UPLOAD_*)."""
+    return ReadLimits(values=settings.max_upload_values, entries=settings.max_upload_entries,
+                      columns=settings.max_upload_columns, line_bytes=settings.max_upload_line_bytes)
+
+
+@contextmanager
+def _upload_file(content: bytes, request) -> Iterator[Path]:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"upload.{request.format}"
         path.write_bytes(content)
-        return read_signal(path, request.channel, request.sample_rate, max_values)
+        yield path
 
 
-def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | None, checkpoint=None):
+def inspect_upload(content: bytes, request, limits: ReadLimits,
+                   needs_speed: bool = True) -> tuple[Structure, str | None]:
+    """The structure of an upload and the channel to be read (None: known once parsed).
+
+    Refused where the structure shows the job would fail: over ``limits`` or damaged
+    (AnalysisError), no such channel (ChannelError), no sample rate or (``needs_speed``) no speed
+    where the request gives none (UploadRefusal naming the parameter).  Reads headers and scans,
+    parses nothing: what the API does before it queues an upload (the worker parses it)."""
+    from app.analysis.readers import select_channel
+    from app.analysis.structure import inspect
+
+    with _upload_file(content, request) as path:
+        structure = inspect(path, limits)
+        channel = select_channel(structure, request.channel, "the upload")
+    if request.sample_rate is None and structure.has_rate is False:
+        where = {"text": "a time column", "npz": "a time array or metadata sample_rate",
+                 "wav": "a rate in its header", "mat": "a scalar sr, fs or sample_rate"}[structure.kind]
+        raise UploadRefusal(f"the upload stores no sample rate ({where}): give sample_rate", "sample_rate")
+    if needs_speed and request.speed_hz is None and structure.has_speed is False:
+        raise UploadRefusal("the shaft speed is needed: give speed_hz, or upload a file that holds it (an omega "
+                            "column, a speed or rpm scalar such as CWRU's X<nnn>RPM)", "speed_hz")
+    return structure, channel
+
+
+def read_upload(content: bytes, request, limits: ReadLimits | None):
+    """The uploaded signal of a request with ``format``, ``channel`` and ``sample_rate`` (an
+    analysis' or a calibration's); raises AnalysisError for a file that cannot be read, or that
+    declares more than ``limits``."""
+    from app.analysis.readers import read_signal
+
+    with _upload_file(content, request) as path:
+        return read_signal(path, request.channel, request.sample_rate, limits=limits)
+
+
+def analyse_upload(content: bytes, request: AnalysisRequest, limits: ReadLimits | None, checkpoint=None):
     """(signal, analysis, bearing entry, where the speed came from or None); raises AnalysisError
     (bad file, too short, no speed) or KeyError (bearing).  ``checkpoint`` as for
     :func:`app.analysis.analyze`."""
@@ -109,7 +158,7 @@ def analyse_upload(content: bytes, request: AnalysisRequest, max_values: int | N
     from app.analysis.recording import analyse_recording
 
     entry = request.bearing_entry()
-    signal = read_upload(content, request, max_values)
+    signal = read_upload(content, request, limits)
     band: Band = None if request.full_band else ((request.band_low, request.band_high)
                                                 if request.band_low and request.band_high else "kurtogram")
     recording = analyse_recording(signal, entry.geometry, speed_hz=request.speed_hz,

@@ -70,6 +70,8 @@ def collect(factory: sessionmaker[Session], lease_seconds: float) -> str:
         for team, size in session.execute(select(Job.team, func.sum(func.length(Artefact.content)))
                                           .join(Artefact, Artefact.job_id == Job.id).group_by(Job.team)).all():
             storage[team] = storage.get(team, 0) + (size or 0)
+        for team, size in session.execute(select(Job.team, func.sum(Job.input_bytes)).group_by(Job.team)).all():
+            storage[team] = storage.get(team, 0) + (size or 0)
 
     out.family("bench_info", "gauge", "Version of the service answering the scrape.")
     out.sample("bench_info", 1, version=__version__)
@@ -79,8 +81,8 @@ def collect(factory: sessionmaker[Session], lease_seconds: float) -> str:
     out.family("bench_oldest_queued_job_age_seconds", "gauge", "Time the oldest queued job has waited, s (0: none).")
     out.sample("bench_oldest_queued_job_age_seconds", (now - oldest).total_seconds() if oldest else 0.0)
 
-    out.family("bench_storage_bytes", "gauge", "Stored signals and artefacts by team (signals shared by cached "
-               "results counted once; team \"\": the local user's).")
+    out.family("bench_storage_bytes", "gauge", "Stored signals, artefacts and the uploads of unfinished jobs by "
+               "team (signals shared by cached results counted once; team \"\": the local user's).")
     for team, size in sorted(storage.items(), key=lambda item: item[0] or ""):
         out.sample("bench_storage_bytes", size or 0, team=team or "")
 

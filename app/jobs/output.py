@@ -20,7 +20,7 @@ class JobOutput:
     sample rate, the engine version that made it, and the artefacts."""
 
     summary: dict
-    signals: bytes
+    signals: bytes | None  # None: a kind without signals (a sweep's own jobs)
     sample_rate: float
     engine_version: str
     artefacts: list[ArtefactData]

@@ -30,7 +30,7 @@ from app.jobs.output import ArtefactData
 from app.store import blobs
 from app.store.db import transaction, utcnow
 from app.store.models import Artefact, Callback, Job, Result
-from app.store.status import DEFAULT_MAX_ATTEMPTS, JOBS, UNFINISHED, JobStatus
+from app.store.status import DEFAULT_MAX_ATTEMPTS, FINISHED, JOBS, UNFINISHED, JobStatus
 from app.store.transitions import transition as guarded
 
 WAKE_CHANNEL = "bench_jobs"  # PostgreSQL's NOTIFY channel of a newly claimable job
@@ -47,7 +47,12 @@ class NotFound(LookupError):
 def transition(session: Session, source: JobStatus, target: JobStatus, *where, **values) -> list[str]:
     """The guarded state change of jobs (:func:`app.store.transitions.transition` on the jobs
     table): jobs in ``source`` that match ``where`` move to ``target``; returns the ids that moved.
-    Raises :class:`IllegalTransition` for a change ``store.status.TRANSITIONS`` does not allow."""
+    Raises :class:`IllegalTransition` for a change ``store.status.TRANSITIONS`` does not allow.
+
+    A job that finishes drops its upload: nothing reads it again (its result holds what was read),
+    and a team's upload quota counts only the uploads of jobs that may still run."""
+    if target in FINISHED:
+        values = {"input": None, "input_bytes": None, **values}
     return guarded(session, Job, JOBS, source, target, *where, **values)
 
 
@@ -84,7 +89,8 @@ def new(kind: str, args, *, content: bytes | None = None, priority: int = 0, tag
                input_hash=entry.input_hash(document, content), tags=json.dumps(list(tags)), owner_id=owner_id,
                team=team, fair_rank=fair_rank, idempotency_key=idempotency_key, attempts=0,
                max_attempts=max_attempts, progress=0.0, cancel_requested=False, created_at=now or utcnow(),
-               report=report, analysis=analysis, sweep_id=sweep_id, input=content)
+               report=report, analysis=analysis, sweep_id=sweep_id, input=content,
+               input_bytes=None if content is None else len(content))
 
 
 def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) -> int:
@@ -95,6 +101,13 @@ def unfinished(source: sessionmaker[Session] | Session, owner_id: str | None) ->
         return source.scalar(query) or 0
     with source() as session:
         return session.scalar(query) or 0
+
+
+def held_uploads(factory: sessionmaker[Session], team: str | None) -> int:
+    """Bytes of the uploads the jobs of ``team`` hold (those that have not finished)."""
+    with factory() as session:
+        return session.scalar(select(func.coalesce(func.sum(Job.input_bytes), 0))
+                              .where(Job.team.is_(None) if team is None else Job.team == team)) or 0
 
 
 def add_jobs(session: Session, jobs: list[Job], reuse: bool = True) -> None:
@@ -113,6 +126,7 @@ def add_jobs(session: Session, jobs: list[Job], reuse: bool = True) -> None:
             job.status, job.progress, job.started_at, job.finished_at = (
                 JobStatus.SUCCEEDED, 1.0, job.created_at, job.created_at)
             job.cached_from = source
+            job.input, job.input_bytes = None, None  # finished: as a transition to it drops them
 
 
 def add_callback(session: Session, kind: str, subject_id: str, url: str | None) -> None:
@@ -246,7 +260,7 @@ def _finish(session: Session, job_id: str, worker_id: str, target: JobStatus, er
                            progress=1.0 if target == JobStatus.SUCCEEDED else Job.progress))
 
 
-def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, summary: dict, signals: bytes,
+def complete(factory: sessionmaker[Session], job_id: str, worker_id: str, *, summary: dict, signals: bytes | None,
              sample_rate: float, engine_version: str, artefacts: Sequence[ArtefactData] = ()) -> bool:
     """Store the result and artefacts and mark the job succeeded, all in one transaction.
 
@@ -268,7 +282,8 @@ class _LostJob(Exception):
 
 def _store_result(session, job_id, summary, signals, sample_rate, engine_version, artefacts) -> None:
     now = utcnow()
-    session.add(Result(job_id=job_id, summary=json.dumps(summary), signals_digest=blobs.put(session, signals),
+    session.add(Result(job_id=job_id, summary=json.dumps(summary),
+                       signals_digest=None if signals is None else blobs.put(session, signals),
                        sample_rate=sample_rate, engine_version=engine_version, created_at=now))
     for a in artefacts:
         session.add(Artefact(job_id=job_id, name=a.name, media_type=a.media_type, content=a.content,

@@ -31,7 +31,7 @@ from app.jobs import queue, registry
 from app.jobs.kinds import kind_of
 from app.jobs.output import JobStopped
 from app.jobs.wakeup import Wakeup
-from app.store.db import DATABASE_UNAVAILABLE, persist
+from app.store.db import DATABASE_UNAVAILABLE, checkpoint, persist
 
 log = logging.getLogger("bench.worker")
 HEARTBEAT_SECONDS = 1.0
@@ -191,6 +191,7 @@ def housekeeping(factory, settings: Settings) -> None:
     from app.jobs.retention import prune
 
     registry.forget_old(factory)
+    checkpoint(factory)
     if settings.retention_days:
         report = prune(factory, settings.retention_days)
         if report.results:
@@ -221,7 +222,8 @@ def supervise(database_url: str, concurrency: int, max_jobs: int = 50, host: str
         threading.Thread(target=sender_loop, name="webhooks", daemon=True,
                          args=(database_url, settings.webhook_secret, settings.webhook_retry_seconds,
                                lambda: stopping["flag"]),
-                         kwargs={"allow_private": settings.webhook_allow_private}).start()
+                         kwargs={"allow_private": settings.webhook_allow_private,
+                                 "ports": tuple(settings.webhook_ports)}).start()
     procs: list[multiprocessing.process.BaseProcess] = []
     next_housekeeping = next_rescue = 0.0
     while not stopping["flag"] and os.getppid() == parent:  # bench serve gone: stop too

@@ -22,6 +22,7 @@ TRUE_LABEL = {"outer": "outer race", "inner": "inner race", "ball": "ball", "non
 MEASURES = (("ses_db", "SES line 1 of the true family [dB]"), ("kurtosis", "in-band kurtosis [-]"),
             ("rms", "RMS of the channel [m/s²]"))
 ROWS_PER_PAGE = 40
+MAX_MEMBER_ROWS = 10 * ROWS_PER_PAGE  # a report of 5000 members' rows took 231 s and was read by nobody
 # Units of the scenario fields a sweep commonly varies, by the last step of the path.
 UNITS = {"width": "m", "length": "m", "depth": "m", "clearance": "m", "speed_hz": "Hz", "load_n": "N",
          "angle_deg": "°", "duration": "s", "sample_rate": "Hz", "snr_db": "dB", "mass": "kg", "stiffness": "N/m",
@@ -115,10 +116,11 @@ def _fmt(value) -> str:
 
 
 def member_pages(title: str, details: list[tuple[str, str]], members: list[MemberOutcome]) -> list[Figure]:
-    """The sweep table, then every member with its values, diagnosis and confidence."""
+    """The sweep table, then each member (the first MAX_MEMBER_ROWS) with its values, diagnosis
+    and confidence."""
     paths = list(members[0].values) if members else []
     rows = []
-    for m in members:
+    for m in members[:MAX_MEMBER_ROWS]:
         confidence = f"{m.analysis['diagnosis']['confidence']:.2f}" if m.analysis else "-"
         ses = m.measures()["ses_db"]
         rows.append((str(m.member), str(m.repetition), *(_fmt(m.values.get(p)) for p in paths), m.location,
@@ -147,6 +149,9 @@ def member_pages(title: str, details: list[tuple[str, str]], members: list[Membe
                            header=header)
             table.scale(1, 0.9)
         pages.append(fig)
+    if len(members) > MAX_MEMBER_ROWS:
+        pages[-1].text(0.04, 0.01, f"The first {MAX_MEMBER_ROWS} of {len(members)} members; every member's values and "
+                       "diagnosis: GET /v1/sweeps/{id}/jobs, and the dataset's label table.", fontsize=8)
     return pages
 
 

@@ -28,6 +28,7 @@ WRITE = {"bench_write": True}  # execution option of a connection that will writ
 # Connections kept open: the API's thread pool (40 threads) would otherwise open and close overflow
 # connections by the hundred per second under load (and on SQLite re-run the PRAGMAs each time).
 POOL = {"pool_size": 20, "max_overflow": 20}
+WAL_LIMIT_BYTES = 64 << 20
 
 
 def make_engine(url: str) -> Engine:
@@ -51,6 +52,9 @@ def make_engine(url: str) -> Engine:
         cursor.execute(f"PRAGMA busy_timeout={BUSY_TIMEOUT_MS}")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute("PRAGMA synchronous=NORMAL")
+        # After a checkpoint the write-ahead log is cut back to this: a burst of large uploads
+        # would otherwise leave a log of gigabytes on disk for good.
+        cursor.execute(f"PRAGMA journal_size_limit={WAL_LIMIT_BYTES}")
         cursor.close()
 
     @event.listens_for(engine, "begin")
@@ -60,6 +64,14 @@ def make_engine(url: str) -> Engine:
         connection.exec_driver_sql("BEGIN IMMEDIATE" if writes else "BEGIN")
 
     return engine
+
+
+def checkpoint(factory: sessionmaker[Session]) -> None:
+    """Copy a SQLite database's write-ahead log into it and truncate the log (nothing elsewhere):
+    after a prune, and now and then, so that deleted data gives its disk back to new data."""
+    with factory() as session:
+        if session.get_bind().dialect.name == "sqlite":
+            session.connection().exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
 
 
 def session_factory(engine: Engine) -> sessionmaker[Session]:

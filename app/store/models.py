@@ -30,6 +30,12 @@ class Base(DeclarativeBase):
 
 class ApiKey(Base):
     __tablename__ = "api_keys"
+    __table_args__ = (
+        # A name picks one key within its team (``bench keys revoke NAME --team T``); a revoked key
+        # gives its name up (migration 0012).
+        Index("uq_api_keys_team_name", "team", "name", unique=True,
+              sqlite_where=text("revoked_at IS NULL"), postgresql_where=text("revoked_at IS NULL")),
+    )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     name: Mapped[str] = mapped_column(String(200))
@@ -87,6 +93,9 @@ class Job(Base):
     # An analysis's ``input`` is the uploaded measurement.  The blobs (this, signals, artefact content) are deferred:
     # loaded only where a query asks for them (undefer, or the column selected).
     input: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True, deferred=True)
+    # The upload's size while the job holds it (dropped with it once the job has finished): what a
+    # team's upload quota counts without reading the uploads.
+    input_bytes: Mapped[int | None] = mapped_column(BigInteger, nullable=True)
     report: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())  # render report and figures
     # analyse the result (diagnosis, metrics); a dataset sweep may skip it, and then renders nothing
     analysis: Mapped[bool] = mapped_column(Boolean, default=True, server_default=true())
@@ -165,6 +174,10 @@ class Sweep(Base):
     team: Mapped[str | None] = mapped_column(String(100), nullable=True)
     members: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(DateTime())
+    # The job inserting a large sweep's members in batches (kind sweep_fill); None: inserted whole.
+    fill_job_id: Mapped[str | None] = mapped_column(String(32), nullable=True)
+    # The job that renders its report once, when first asked for (kind sweep_report); None: not yet.
+    report_job_id: Mapped[str | None] = mapped_column(String(32), nullable=True)
 
 
 class SweepMember(Base):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated, Literal, Union
 
@@ -178,6 +179,12 @@ def design_values(request: SweepRequest) -> list[dict]:
 def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = ScenarioLimits()) -> list[Member]:
     """Every member scenario, validated and within ``limits``; raises :class:`SweepInvalid` naming
     each bad combination (and nothing is queued), or when the sweep is too large."""
+    return list(members_of(request, max_members, limits))
+
+
+def members_of(request: SweepRequest, max_members: int, limits: ScenarioLimits = ScenarioLimits()) -> Iterator[Member]:
+    """:func:`expand` one member at a time (SweepInvalid once the bad ones have been seen): a large
+    sweep is validated without holding every member's scenario at once."""
     check_size(request, max_members)
     try:  # the base is a scenario of its own: the report and the dataset read it
         Scenario.model_validate(request.base)
@@ -185,7 +192,7 @@ def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = Sce
         raise SweepInvalid([{"field": f"base.{field_path(tuple(e['loc']))}", "message": e["msg"]}
                             for e in exc.errors()]) from None
     values = design_values(request)
-    members, errors = [], []
+    errors: list[dict] = []
     for index, point in enumerate(values):
         for repetition in range(request.repetitions):
             document = copy.deepcopy(request.base)
@@ -209,9 +216,9 @@ def expand(request: SweepRequest, max_members: int, limits: ScenarioLimits = Sce
                 else:
                     errors.append({"field": f"members[{index}]", "message": f"({combination}) {exc}"})
                 break
-            members.append(Member(index, repetition, point, scenario))
+            if not errors:
+                yield Member(index, repetition, point, scenario)
         if len(errors) >= 20:
             break
     if errors:
         raise SweepInvalid(errors)
-    return members

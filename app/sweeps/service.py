@@ -1,5 +1,6 @@
-"""Sweeps in the database: create one (every member validated first, then all its jobs in one
-transaction), follow it, cancel it, list its members, and read stored jobs as dataset rows."""
+"""Sweeps in the database: create one (every member validated first, then its jobs queued: in one
+transaction, or for a large sweep in bounded batches by a job of its own), follow it, cancel
+it, list its members, render its report once, and read stored jobs as dataset rows."""
 
 from __future__ import annotations
 
@@ -18,49 +19,130 @@ from app.scenario.models import Scenario
 from app.store import blobs
 from app.store.db import transaction, utcnow
 from app.store.models import Job, Result, Sweep, SweepMember
-from app.store.status import FINISHED, JobStatus
+from app.store.status import FINISHED, UNFINISHED, JobStatus
 from app.sweeps.dataset import DatasetError, labels
-from app.sweeps.models import SweepRequest, expand
+from app.sweeps.models import SweepRequest, check_size, expand, members_of
+
+# Members queued per transaction.  A sweep of more is filled by a sweep_fill job, a batch per
+# transaction: one transaction of 9000 members held the database's write lock for 10 s, and every
+# other team's submission waited on it.
+FILL_BATCH = 100
+FILL_PRIORITY = 100  # a fill job goes before any member: its members cannot run before it
 
 
 def create(factory: sessionmaker[Session], request: SweepRequest, *, owner_id: str | None, max_members: int,
            limits: ScenarioLimits, team: str | None = None,
            max_attempts: int) -> Sweep:
-    """Expand and validate ``request``, then queue every member; raises SweepInvalid (nothing queued)."""
-    members = expand(request, max_members, limits)
+    """Expand and validate ``request``, then queue its members: at once, or (more than FILL_BATCH)
+    by a ``sweep_fill`` job queued with the sweep, which inserts them in batches
+    (:func:`fill`).  Raises SweepInvalid (nothing queued)."""
+    from app.jobs.sweeps import SweepJob
+
+    count = check_size(request, max_members)
+    if count > FILL_BATCH:  # validated, not kept: the filler expands it again
+        members = []
+        for _ in members_of(request, max_members, limits):
+            pass
+    else:
+        members = expand(request, max_members, limits)
     now = utcnow()
     sweep = Sweep(id=uuid.uuid4().hex, name=request.name, request=request.model_dump_json(), owner_id=owner_id,
-                  team=team, members=len(members), created_at=now)
+                  team=team, members=count, created_at=now)
+    filler = None
+    if count > FILL_BATCH:
+        filler = queue.new("sweep_fill", SweepJob(sweep_id=sweep.id), priority=FILL_PRIORITY, owner_id=owner_id,
+                           team=team, max_attempts=max_attempts, report=False, analysis=False, now=now)
+        sweep.fill_job_id = filler.id
     with transaction(factory) as session:
         session.add(sweep)
         session.flush()
-        backlog = queue.unfinished(session, owner_id)
-        jobs = [queue.new("simulation", m.scenario, priority=request.priority, tags=request.tags, owner_id=owner_id,
-                              team=team, fair_rank=rank, max_attempts=max_attempts, report=request.report,
-                              analysis=request.analysis, sweep_id=sweep.id, now=now)
-                for rank, m in enumerate(members, start=backlog)]
-        queue.add_jobs(session, jobs, reuse=True)
-        session.add_all([SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
-                                     values=json.dumps(m.values)) for job, m in zip(jobs, members)])
+        if filler is None:
+            _queue_members(session, sweep, _member_jobs(sweep, request, members, max_attempts), members)
+        else:
+            queue.add_jobs(session, [filler], reuse=False)
         queue.add_callback(session, "sweep", sweep.id, request.callback_url)
         queue.notify(session)
     return sweep
+
+
+def _member_jobs(sweep: Sweep, request: SweepRequest, members: list, max_attempts: int) -> list[Job]:
+    """The members' jobs, built before the transaction that adds them (no database)."""
+    now = utcnow()
+    return [queue.new("simulation", m.scenario, priority=request.priority, tags=request.tags, owner_id=sweep.owner_id,
+                      team=sweep.team, max_attempts=max_attempts, report=request.report, analysis=request.analysis,
+                      sweep_id=sweep.id, now=now) for m in members]
+
+
+def _queue_members(session: Session, sweep: Sweep, jobs: list[Job], members: list) -> None:
+    backlog = queue.unfinished(session, sweep.owner_id)
+    for rank, job in enumerate(jobs, start=backlog):
+        job.fair_rank = rank
+    queue.add_jobs(session, jobs, reuse=True)
+    session.add_all([SweepMember(job_id=job.id, sweep_id=sweep.id, member=m.index, repetition=m.repetition,
+                                 values=json.dumps(m.values)) for job, m in zip(jobs, members)])
+
+
+def fill(factory: sessionmaker[Session], sweep_id: str, *, max_members: int, limits: ScenarioLimits,
+         max_attempts: int, checkpoint=lambda progress=None: None) -> int:
+    """Queue the members of a sweep that are not queued yet, FILL_BATCH per transaction (the
+    write lock is let go between two); returns how many it queued.  Run again after a crash, it
+    goes on where the last committed batch ended.  ``checkpoint(progress)`` between batches may
+    stop it (the sweep was cancelled)."""
+    with factory() as session:
+        sweep = session.get(Sweep, sweep_id)
+        if sweep is None:
+            raise queue.NotFound(sweep_id)
+        done = set(session.execute(select(SweepMember.member, SweepMember.repetition)
+                                   .where(SweepMember.sweep_id == sweep_id)).tuples().all())
+    request = SweepRequest.model_validate_json(sweep.request)
+    members = [m for m in expand(request, max_members, limits) if (m.index, m.repetition) not in done]
+    queued = 0
+    for start in range(0, len(members), FILL_BATCH):
+        checkpoint((len(done) + start) / sweep.members)
+        batch = members[start:start + FILL_BATCH]
+        jobs = _member_jobs(sweep, request, batch, max_attempts)  # outside the write lock
+        with transaction(factory) as session:
+            # The sweep's row serializes a batch with a cancellation (which takes it too): a batch
+            # committed after a cancel would queue members nobody cancels.
+            _lock(session, sweep_id)
+            if session.scalar(select(Job.cancel_requested).where(Job.id == sweep.fill_job_id)):
+                break
+            _queue_members(session, sweep, jobs, batch)
+            queue.notify(session)
+        queued += len(batch)
+    checkpoint(1.0)  # stops a cancelled filler
+    return queued
+
+
+def _lock(session: Session, sweep_id: str) -> None:
+    session.execute(select(Sweep.id).where(Sweep.id == sweep_id).with_for_update())
 
 
 @dataclass(frozen=True)
 class SweepStatus:
     sweep: Sweep
     counts: dict[str, int]  # jobs by status
-    progress: float  # mean progress of the members, 0..1
+    progress: float  # mean progress of the members, 0..1 (a member not queued yet at 0)
     cached: int  # members answered from the result cache
+    fill: str | None = None  # the status of the job filling a large sweep (None: filled at creation)
+
+    @property
+    def filled(self) -> int:
+        """Members queued so far (all of them, but while a large sweep is being filled)."""
+        return sum(self.counts.values())
 
     @property
     def status(self) -> str:
-        """running until every member has finished; then succeeded, failed (any member failed) or
-        cancelled (any cancelled, none failed)."""
-        if sum(self.counts.get(s, 0) for s in FINISHED) < self.sweep.members:
-            everyone_waits = self.counts.get(JobStatus.QUEUED, 0) == self.sweep.members
+        """queued or running until every member has been queued and has finished; then succeeded,
+        failed (any member failed, or the sweep could not be filled) or cancelled (any cancelled,
+        none failed)."""
+        finished = sum(self.counts.get(s, 0) for s in FINISHED)
+        if self.fill in UNFINISHED or finished < self.filled:
+            everyone_waits = self.counts.get(JobStatus.QUEUED, 0) == self.filled
             return JobStatus.QUEUED if everyone_waits else JobStatus.RUNNING
+        if self.fill in (JobStatus.FAILED, JobStatus.CANCELLED) and self.filled < self.sweep.members:
+            return JobStatus.FAILED if self.fill == JobStatus.FAILED or self.counts.get(JobStatus.FAILED) \
+                else JobStatus.CANCELLED
         if self.counts.get(JobStatus.FAILED):
             return JobStatus.FAILED
         return JobStatus.CANCELLED if self.counts.get(JobStatus.CANCELLED) else JobStatus.SUCCEEDED
@@ -73,15 +155,18 @@ def get(factory: sessionmaker[Session], sweep_id: str) -> SweepStatus:
             raise queue.NotFound(sweep_id)
         counts = dict(session.execute(select(Job.status, func.count()).where(Job.sweep_id == sweep_id)
                                       .group_by(Job.status)).all())
-        progress, cached = session.execute(select(func.coalesce(func.avg(Job.progress), 0.0),
+        progress, cached = session.execute(select(func.coalesce(func.sum(Job.progress), 0.0),
                                                   func.count(Job.cached_from)).where(Job.sweep_id == sweep_id)).one()
-    return SweepStatus(sweep, counts, float(progress), int(cached))
+        fill = session.scalar(select(Job.status).where(Job.id == sweep.fill_job_id)) if sweep.fill_job_id else None
+    return SweepStatus(sweep, counts, float(progress) / max(sweep.members, 1), int(cached), fill)
 
 
 def cancel(factory: sessionmaker[Session], sweep_id: str) -> None:
     """Cancel every queued member at once and ask the workers of running ones to stop."""
-    get(factory, sweep_id)  # NotFound
+    sweep = get(factory, sweep_id).sweep  # NotFound
     with transaction(factory) as session:
+        _lock(session, sweep_id)  # no batch of a filler commits meanwhile (fill)
+        queue.cancel_where(session, Job.id == sweep.fill_job_id)
         queue.cancel_where(session, Job.sweep_id == sweep_id)
 
 
@@ -122,6 +207,27 @@ def outcomes(factory: sessionmaker[Session], sweep_id: str) -> list:
                                    defects[0]["location"] if defects else "none", status,
                                    json.loads(summary).get("analysis") if summary else None))
     return found
+
+
+def report_job(factory: sessionmaker[Session], sweep_id: str, max_attempts: int) -> Job:
+    """The job that renders the finished sweep's report: the one asked for before, or (none yet,
+    or it was cancelled) a new one, queued.  Only one is ever queued at a time for a sweep."""
+    from app.jobs.sweeps import SweepJob
+
+    with transaction(factory) as session:
+        _lock(session, sweep_id)
+        sweep = session.get(Sweep, sweep_id, populate_existing=True)
+        if sweep is None:
+            raise queue.NotFound(sweep_id)
+        job = session.get(Job, sweep.report_job_id) if sweep.report_job_id else None
+        if job is not None and job.status != JobStatus.CANCELLED:
+            return job
+        job = queue.new("sweep_report", SweepJob(sweep_id=sweep_id), priority=FILL_PRIORITY, owner_id=sweep.owner_id,
+                        team=sweep.team, max_attempts=max_attempts, report=False, analysis=False)
+        queue.add_jobs(session, [job], reuse=False)
+        sweep.report_job_id = job.id
+        queue.notify(session)
+        return job
 
 
 def report_details(status: SweepStatus) -> tuple[list[tuple[str, str]], set[str]]:

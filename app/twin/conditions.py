@@ -45,6 +45,8 @@ class Recording:
 
 
 MIN_SECONDS = 0.5
+NO_FAULTY_RECORDING = ("no recording of a faulty bearing: the path from the bearing to the sensor is fitted to "
+                       "impacts (give --defect, or a manifest with faulty records)")
 
 
 def parse_defects(text: str) -> list[dict]:
@@ -61,29 +63,41 @@ def parse_defects(text: str) -> list[dict]:
 
 def check_recordings(recordings: Sequence[Recording], bearing: dict, n_modes: int = N_MODES) -> None:
     """Raise :class:`CalibrationError` for recordings that cannot be fitted, before any work."""
+    if not recordings:
+        raise CalibrationError("no recording given")
+    for r in recordings:
+        check_condition(bearing, r.defects, n_modes, speed_hz=r.speed_hz, fs=r.fs, name=r.name)
+        check_length(r.x.size, r.fs, r.speed_hz, r.name)
+        if not np.all(np.isfinite(r.x)) or np.ptp(r.x) == 0:
+            raise CalibrationError(f"recording {r.name or '?'} is constant or not finite", "body")
+    if not any(r.defects for r in recordings):
+        raise CalibrationError(NO_FAULTY_RECORDING, "defect")
+
+
+def check_condition(bearing: dict, defects: Sequence[dict], n_modes: int = N_MODES, *, speed_hz: float | None = None,
+                    fs: float | None = None, name: str = "") -> None:
+    """Raise :class:`CalibrationError` for a condition the twin's scenario does not take (the
+    defects as scenario defects, with the recording's speed and rate where they are known)."""
     from pydantic import ValidationError
 
     from app.scenario.errors import one_line
 
-    if not recordings:
-        raise CalibrationError("no recording given")
     if not 1 <= n_modes <= MAX_MODES:
         raise CalibrationError(f"modes {n_modes}: from 1 to {MAX_MODES} path modes are fitted", "modes")
-    for r in recordings:
-        try:
-            load_scenario(twin_scenario(bearing, SHAFT_DAMPING_RATIOS[0], None, speed_hz=r.speed_hz, fs=r.fs,
-                                        duration=SOURCE_SECONDS, defects=r.defects))
-        except ValidationError as exc:
-            raise CalibrationError(f"recording {r.name or '?'}: {one_line(exc)}", "defect") from None
-        seconds = r.x.size / r.fs
-        if seconds < MIN_SECONDS or r.x.size / r.fs * r.speed_hz < 10:
-            raise CalibrationError(f"recording {r.name or '?'} holds {seconds:.3g} s: at least {MIN_SECONDS} s and "
-                                   "ten shaft revolutions are needed", "body")
-        if not np.all(np.isfinite(r.x)) or np.ptp(r.x) == 0:
-            raise CalibrationError(f"recording {r.name or '?'} is constant or not finite", "body")
-    if not any(r.defects for r in recordings):
-        raise CalibrationError("no recording of a faulty bearing: the path from the bearing to the sensor is "
-                               "fitted to impacts (give --defect, or a manifest with faulty records)", "defect")
+    try:  # unknown yet (the API, before the file is parsed): a speed and rate any bearing runs at
+        load_scenario(twin_scenario(bearing, SHAFT_DAMPING_RATIOS[0], None, speed_hz=speed_hz or 25.0,
+                                    fs=fs or 12000.0, duration=SOURCE_SECONDS, defects=defects))
+    except ValidationError as exc:
+        raise CalibrationError(f"recording {name or '?'}: {one_line(exc)}", "defect") from None
+
+
+def check_length(samples: int, fs: float, speed_hz: float | None, name: str = "") -> None:
+    """Raise :class:`CalibrationError` for a recording too short to fit: under MIN_SECONDS, or
+    (where the speed is known) under ten shaft revolutions."""
+    seconds = samples / fs
+    if seconds < MIN_SECONDS or (speed_hz is not None and seconds * speed_hz < 10):
+        raise CalibrationError(f"recording {name or '?'} holds {seconds:.3g} s: at least {MIN_SECONDS} s and "
+                               "ten shaft revolutions are needed", "body")
 
 
 def _shaft(bearing: dict, ratio: float) -> dict:

@@ -9,7 +9,7 @@ signed per Standard Webhooks, and records the outcome if it still holds the leas
 2xx, else pending again until ``retry_seconds * 2**attempts`` later (at most an hour), gave_up
 after MAX_ATTEMPTS.  A callback whose sender died holding it is pending again once the lease
 expires.  Each delivery connects only to
-the public address it checked (:mod:`app.webhooks.addresses`), ends within DEADLINE_SECONDS, and
+the public address it checked, on an allowed port (:mod:`app.webhooks.addresses`), ends within DEADLINE_SECONDS, and
 reads a few bytes of the answer; deliveries run in parallel, one at a time per destination.  The webhook-id is fixed per
 callback, so a receiver can drop the rare duplicate (a sender that died after the POST).
 """
@@ -20,6 +20,7 @@ import json
 import logging
 import time
 import uuid
+from collections.abc import Collection
 from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import timedelta
 from urllib.parse import urlsplit
@@ -29,12 +30,12 @@ from sqlalchemy import and_, exists, not_, or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.store.db import DATABASE_UNAVAILABLE, make_engine, session_factory, transaction, utcnow
-from app.store.models import Callback, Job
+from app.store.models import Callback, Job, Sweep
 from app.store.status import DELIVERIES, FINISHED, UNFINISHED, CallbackStatus
 from app.store.transitions import transition
 from app.sweeps import service
 from app.views import JobView, SweepView
-from app.webhooks.addresses import CheckedTransport
+from app.webhooks.addresses import DEFAULT_PORTS, CheckedTransport
 from app.webhooks.signing import sign
 
 log = logging.getLogger("bench.webhooks")
@@ -48,7 +49,10 @@ PARALLEL = 8  # deliveries at once, each to another destination
 def _due(now):
     """Pending, its retry time reached, and its subject finished."""
     job_done = exists().where(Job.id == Callback.subject_id, Job.status.in_(FINISHED))
-    sweep_unfinished = exists().where(Job.sweep_id == Callback.subject_id, Job.status.in_(UNFINISHED))
+    # a sweep is unfinished while a member is, or while the job queueing its members is
+    sweep_unfinished = or_(
+        exists().where(Job.sweep_id == Callback.subject_id, Job.status.in_(UNFINISHED)),
+        exists().where(Sweep.id == Callback.subject_id, Job.id == Sweep.fill_job_id, Job.status.in_(UNFINISHED)))
     return and_(Callback.status == CallbackStatus.PENDING,
                 or_(Callback.next_attempt_at.is_(None), Callback.next_attempt_at <= now),
                 or_(and_(Callback.kind == "job", job_done), and_(Callback.kind == "sweep", not_(sweep_unfinished))))
@@ -93,7 +97,7 @@ def destination(url: str) -> str:
 
 
 def deliver(factory: sessionmaker[Session], callback: Callback, sender_id: str, secret: str, retry_seconds: float,
-            allow_private: bool = False) -> bool:
+            allow_private: bool = False, ports: Collection[int] = DEFAULT_PORTS) -> bool:
     """POST one callback that ``sender_id`` claimed within DEADLINE_SECONDS, reading at most
     MAX_ANSWER_BYTES of the answer, and record the outcome unless the lease was lost meanwhile;
     True if delivered."""
@@ -102,7 +106,7 @@ def deliver(factory: sessionmaker[Session], callback: Callback, sender_id: str, 
     headers = {"content-type": "application/json", "webhook-id": callback.id,
                "webhook-timestamp": str(timestamp), "webhook-signature": sign(secret, callback.id, timestamp, body)}
     try:
-        with httpx.Client(transport=CheckedTransport(DEADLINE_SECONDS, allow_private), timeout=DEADLINE_SECONDS,
+        with httpx.Client(transport=CheckedTransport(DEADLINE_SECONDS, allow_private, ports), timeout=DEADLINE_SECONDS,
                           follow_redirects=False) as client, \
                 client.stream("POST", callback.url, content=body, headers=headers) as response:
             read = 0
@@ -132,7 +136,7 @@ def deliver(factory: sessionmaker[Session], callback: Callback, sender_id: str, 
 
 
 def sender_loop(database_url: str, secret: str, retry_seconds: float, stopping, interval: float = 0.2,
-                allow_private: bool = False) -> None:
+                allow_private: bool = False, ports: Collection[int] = DEFAULT_PORTS) -> None:
     """Deliver due callbacks until ``stopping()``: up to PARALLEL at once, one at a time per
     destination, so that a slow receiver holds up its own callbacks only.  Database outages are
     waited out."""
@@ -156,7 +160,7 @@ def sender_loop(database_url: str, secret: str, retry_seconds: float, stopping, 
                     if where in busy or len(busy) >= PARALLEL or not _claim(factory, callback.id, sender_id, now):
                         continue  # its destination is busy, every sender is, or another host took it
                     busy[where] = pool.submit(deliver, factory, callback, sender_id, secret, retry_seconds,
-                                              allow_private)
+                                              allow_private, ports)
             except DATABASE_UNAVAILABLE as exc:
                 log.warning("webhooks: database unavailable (%s)", str(exc).splitlines()[0][:200])
             time.sleep(interval)

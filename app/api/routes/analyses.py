@@ -19,13 +19,14 @@ from app.api.deps import (
     FactoryDep,
     SettingsDep,
     admit,
+    admit_upload,
     content_type,
     read_body,
 )
 from app.api.problems import Problem, documented
 from app.api.schemas import JobView
 from app.jobs import queue
-from app.jobs.measured import AnalysisRequest, read_upload, stored_reference
+from app.jobs.measured import AnalysisRequest, UploadRefusal, inspect_upload, stored_reference, upload_limits
 
 # What a measured file may be sent as (or untyped); a browser's cross-site form (text/plain, form types)
 # is refused.
@@ -42,7 +43,7 @@ router = APIRouter(prefix="/v1/analyses", tags=["analyses"], responses=documente
                  "application/x-matlab-data": {"schema": {"type": "string", "format": "binary"}},
                  "text/csv": {"schema": {"type": "string"}},
                  "text/tab-separated-values": {"schema": {"type": "string"}}}}},
-             responses=documented(413, 415, 422, 429))
+             responses=documented(408, 413, 415, 422, 429))
 async def submit_analysis(request: Request, response: Response, params: Annotated[AnalysisRequest, Query()],
                           factory: FactoryDep, caller: CallerDep, settings: SettingsDep) -> JobView:
     if content_type(request) not in UPLOAD_TYPES + ("",):  # untyped is taken as octet-stream
@@ -53,25 +54,31 @@ async def submit_analysis(request: Request, response: Response, params: Annotate
     except KeyError as exc:
         raise Problem.field("bearing", exc.args[0], detail=exc.args[0]) from None
     await run_in_threadpool(admit, factory, caller, settings, 1)
+    await run_in_threadpool(admit_upload, factory, caller, settings, len(content))
     if params.compare_with and not await run_in_threadpool(_visible_reference, factory, caller, params.compare_with):
         message = "not a succeeded simulation job with an analysed, unpruned result"
         raise Problem.field("compare_with", message)
-    try:
-        # What the worker would refuse is refused now: a malformed file, a signal without a speed.
-        signal = await run_in_threadpool(read_upload, content, params, settings.max_upload_values)
-    except ChannelError as exc:  # an unknown channel, or several signals and none named: the file's listed
-        raise Problem.field("channel", str(exc)) from None
-    except AnalysisError as exc:
-        raise Problem.field("body", str(exc)) from None
-    if params.speed_hz is None and signal.omega is None and signal.speed_hz is None:
-        message = ("the shaft speed is needed: give speed_hz, or upload a file that holds it (an omega column, "
-                   "a speed or rpm scalar such as CWRU's X<nnn>RPM)")
-        raise Problem.field("speed_hz", message)
+    # What the worker would refuse is refused now, from the file's structure alone (its headers and
+    # a scan: nothing is parsed here, whatever the upload holds): a damaged file, one over the
+    # limits, an unknown channel, no sample rate or speed.  The worker parses it.
+    await run_in_threadpool(inspected, content, params, upload_limits(settings))
     job, _ = await run_in_threadpool(partial(queue.insert, factory, "analysis", params, content=content,
                                              owner_id=caller.id, team=caller.team,
                                              max_attempts=settings.max_attempts, report=params.report))
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return JobView.of(job)
+
+
+def inspected(content: bytes, params, limits, needs_speed: bool = True):
+    """:func:`app.jobs.measured.inspect_upload`, its refusals as 422 problems naming the field."""
+    try:
+        return inspect_upload(content, params, limits, needs_speed)
+    except ChannelError as exc:  # an unknown channel, or several signals and none named: the file's listed
+        raise Problem.field("channel", str(exc)) from None
+    except UploadRefusal as exc:
+        raise Problem.field(exc.field, str(exc)) from None
+    except AnalysisError as exc:
+        raise Problem.field("body", str(exc)) from None
 
 
 def _visible_reference(factory: Factory, caller: Caller, job_id: str) -> bool:

@@ -8,16 +8,15 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from app.analysis.analyze import AnalysisError
-from app.analysis.readers import ChannelError
-from app.api.deps import CallerDep, FactoryDep, SettingsDep, admit, content_type, read_body
+from app.api.deps import CallerDep, FactoryDep, SettingsDep, admit, admit_upload, content_type, read_body
 from app.api.problems import Problem, documented
-from app.api.routes.analyses import UPLOAD_TYPES
+from app.api.routes.analyses import UPLOAD_TYPES, inspected
 from app.api.routes.jobs import artefact
 from app.api.schemas import JobView
 from app.jobs import queue
-from app.jobs.calibration import CalibrationRequest, read_recording
-from app.twin.conditions import CalibrationError, check_recordings
+from app.jobs.calibration import CalibrationRequest
+from app.jobs.measured import upload_limits
+from app.twin.conditions import NO_FAULTY_RECORDING, CalibrationError, check_condition, check_length
 
 router = APIRouter(prefix="/v1/calibrations", tags=["calibrations"], responses=documented(401, 503))
 
@@ -28,26 +27,29 @@ router = APIRouter(prefix="/v1/calibrations", tags=["calibrations"], responses=d
                  "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
                  "application/x-matlab-data": {"schema": {"type": "string", "format": "binary"}},
                  "text/csv": {"schema": {"type": "string"}}}}},
-             responses=documented(413, 415, 422, 429))
+             responses=documented(408, 413, 415, 422, 429))
 async def submit_calibration(request: Request, response: Response, params: Annotated[CalibrationRequest, Query()],
                              factory: FactoryDep, caller: CallerDep, settings: SettingsDep) -> JobView:
     if content_type(request) not in UPLOAD_TYPES + ("",):
         raise Problem(415, f"the upload must be one of {', '.join(UPLOAD_TYPES)}, not {content_type(request)}")
     content = await read_body(request, settings.max_upload_bytes)
     try:
-        params.defects()
+        defects = params.defects()
     except ValueError as exc:
         raise Problem.field("defect", f"neither a JSON defect nor none: {exc}") from None
+    if not defects:  # one recording per calibration: it must be of a fault
+        raise Problem.field("defect", NO_FAULTY_RECORDING)
     await run_in_threadpool(admit, factory, caller, settings, 1)
+    await run_in_threadpool(admit_upload, factory, caller, settings, len(content))
+    # What the worker would refuse is refused now, from the file's structure (nothing is parsed
+    # here): a file it cannot read, a condition that does not validate, a recording too short.
+    structure, channel = await run_in_threadpool(inspected, content, params, upload_limits(settings))
+    fs = params.sample_rate or structure.rate
     try:
-        # What the worker would refuse is refused now: a file it cannot read, a condition that does
-        # not validate, a speed it cannot use, a recording too short.
-        recording = await run_in_threadpool(read_recording, content, params, settings.max_upload_values)
-        check_recordings([recording], {"designation": params.bearing}, params.modes)
-    except ChannelError as exc:
-        raise Problem.field("channel", str(exc)) from None
-    except AnalysisError as exc:
-        raise Problem.field("body", str(exc)) from None
+        check_condition({"designation": params.bearing}, defects, params.modes, speed_hz=params.speed_hz,
+                        fs=fs, name=params.name or "upload")
+        if fs and channel and structure.channels:
+            check_length(structure.channels[channel], fs, params.speed_hz, params.name or "upload")
     except CalibrationError as exc:
         raise Problem.field(exc.field or "body", str(exc)) from None
     job, _ = await run_in_threadpool(partial(queue.insert, factory, "calibration", params, content=content,

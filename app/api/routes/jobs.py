@@ -12,6 +12,7 @@ from app import signals
 from app.api.deps import (
     Caller,
     CallerDep,
+    ChannelsDep,
     Factory,
     FactoryDep,
     JobFilter,
@@ -47,7 +48,7 @@ def _job(factory: Factory, job_id: str, caller: Caller) -> Job:
 @router.post("", status_code=202, response_model=JobView, summary="Submit a scenario",
              description="A retried submission with the same `Idempotency-Key` header (at most 200 characters) "
                          "returns the first job; with another body it is a 422.",
-             responses=documented(400, 413, 415, 422, 429))
+             responses=documented(400, 408, 413, 415, 422, 429))
 async def submit_job(request: Request, response: Response, factory: FactoryDep, caller: CallerDep,
                      settings: SettingsDep) -> JobView:
     idempotency_key = request.headers.get("idempotency-key")
@@ -131,13 +132,13 @@ def get_result(job_id: str, factory: FactoryDep, caller: CallerDep) -> dict:
 @router.get("/{job_id}/signals", summary="The signals as NPZ, CSV, HDF5 or MAT, optionally a channel selection",
             responses={200: {"content": {"application/octet-stream": {}, "text/csv": {}, "application/x-hdf5": {}}},
                        **documented(404, 409, 410, 422)})
-def get_signals(job_id: str, factory: FactoryDep, caller: CallerDep,
-                format: str = Query("npz", pattern="^(npz|csv|h5|mat)$"), channels: str | None = None) -> Response:
+def get_signals(job_id: str, factory: FactoryDep, caller: CallerDep, channels: ChannelsDep,
+                format: str = Query("npz", pattern="^(npz|csv|h5|mat)$")) -> Response:
     _unpruned(_result(factory, job_id, caller))
     with factory() as session:
         blob = blobs.signals_of(session, job_id)
     assert blob is not None, "unpruned: its signals are stored"
-    wanted = None if not channels else ["time"] + [c for c in channels.split(",") if c and c != "time"]
+    wanted = None if channels is None else ["time"] + channels
     try:
         stored = signals.read(blob, wanted)
     except KeyError as exc:

@@ -7,14 +7,15 @@ import os
 import tempfile
 from pathlib import Path
 
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, Header, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, JSONResponse
 from starlette.background import BackgroundTask
 
 from app.api.deps import (
     Caller,
     CallerDep,
+    ChannelsDep,
     Factory,
     FactoryDep,
     JobFilter,
@@ -24,9 +25,12 @@ from app.api.deps import (
     read_json_body,
 )
 from app.api.problems import Problem, documented, validated
+from app.api.routes.jobs import artefact
 from app.api.schemas import DeliveryView, JobView, SweepMemberView, SweepView
 from app.jobs import queue
+from app.jobs.sweeps import REPORT_NAME
 from app.scenario.limits import ScenarioLimits
+from app.store import blobs
 from app.store.status import UNFINISHED, JobStatus
 from app.sweeps import service
 from app.sweeps.dataset import DatasetError, write_dataset
@@ -50,7 +54,7 @@ def _status(factory: Factory, sweep_id: str, caller: Caller) -> service.SweepSta
 
 
 @router.post("", status_code=202, response_model=SweepView, summary="Create a sweep: its members are queued as jobs",
-             responses=documented(400, 413, 415, 422, 429))
+             responses=documented(400, 408, 413, 415, 422, 429))
 async def create_sweep(request: Request, factory: FactoryDep, caller: CallerDep,
                        settings: SettingsDep) -> SweepView:
     raw = await read_json_body(request, settings)
@@ -100,10 +104,9 @@ def sweep_jobs(sweep_id: str, factory: FactoryDep, caller: CallerDep,
             for m, j in service.members(factory, sweep_id, status)]
 
 
-def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels: str | None, attrs: dict,
+def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, wanted: list[str] | None, attrs: dict,
                       filename: str) -> FileResponse:
     """Write the dataset to a temporary file, member by member, and stream it from there."""
-    wanted = [c for c in channels.split(",") if c and c != "time"] if channels else None
     known = set(json.loads(entries[0][0].args)["outputs"])
     if wanted and (unknown := [c for c in wanted if c not in known]):
         raise Problem.field("channels", "unknown", detail=f"channels: unknown {', '.join(unknown)}")
@@ -124,7 +127,7 @@ def _dataset_response(factory: Factory, entries: list[tuple], fmt: str, channels
 @router.get("/{sweep_id}/dataset", summary="Every member's signals with a label table, as one HDF5 or NPZ file",
             responses={200: {"content": {MEDIA["h5"]: {}, MEDIA["npz"]: {}}}, **documented(404, 409, 422)})
 def sweep_dataset(sweep_id: str, factory: FactoryDep, caller: CallerDep,
-                  format: str = Query("h5", pattern="^(h5|npz)$"), channels: str | None = None,
+                  format: str = Query("h5", pattern="^(h5|npz)$"), channels: ChannelsDep = None,
                   partial: bool = Query(False, description="export the succeeded members of an unfinished sweep")):
     status = _status(factory, sweep_id, caller)
     unfinished = status.counts.get(JobStatus.QUEUED, 0) + status.counts.get(JobStatus.RUNNING, 0)
@@ -140,31 +143,29 @@ def sweep_dataset(sweep_id: str, factory: FactoryDep, caller: CallerDep,
 
 
 @router.get("/{sweep_id}/report.pdf", summary="The sweep report: parameters against SES line, kurtosis and RMS; "
-            "every member's diagnosis", responses={200: {"content": {"application/pdf": {}}}, **documented(404, 409)})
-def sweep_report(sweep_id: str, factory: FactoryDep, caller: CallerDep):
-    from app.reports.sweep import write_sweep_pdf
-
+            "the members' diagnoses.  Rendered once, by a job queued when it is first asked for: 202 with the job "
+            "until it is ready", responses={200: {"content": {"application/pdf": {}}},
+                                            202: {"model": JobView, "description": "Being rendered: ask again"},
+                                            304: {"description": "Not modified (ETag)"}, **documented(404, 409)})
+def sweep_report(sweep_id: str, factory: FactoryDep, caller: CallerDep, settings: SettingsDep,
+                 if_none_match: str | None = Header(None)) -> Response:
     status = _status(factory, sweep_id, caller)
     if status.status in UNFINISHED:
         raise Problem(409, f"sweep {sweep_id} is {status.status}; its report exists once every member has finished")
-    details, log_paths = service.report_details(status)
-    fd, path = tempfile.mkstemp(prefix="bench-sweep-report-", suffix=".pdf")
-    os.close(fd)
-    try:
-        write_sweep_pdf(path, f"Sweep: {status.sweep.name or sweep_id}", details, service.outcomes(factory, sweep_id),
-                        log_paths)
-    except BaseException:
-        Path(path).unlink(missing_ok=True)
-        raise
-    return FileResponse(path, media_type="application/pdf", filename=f"sweep-{sweep_id}.pdf",
-                        background=BackgroundTask(os.unlink, path))
+    job = service.report_job(factory, sweep_id, settings.max_attempts)
+    if job.status == JobStatus.SUCCEEDED:
+        return artefact(factory, job.id, caller, REPORT_NAME, if_none_match)
+    if job.status == JobStatus.FAILED:
+        raise Problem(409, f"the sweep's report could not be rendered (job {job.id}): {job.error}")
+    return JSONResponse(JobView.of(job).model_dump(mode="json"), status_code=202,
+                        headers={"Location": f"/v1/jobs/{job.id}", "Retry-After": "5"})
 
 
 @datasets.get("", summary="The signals of every succeeded job matching the filters, with a label table",
               responses={200: {"content": {MEDIA["h5"]: {}, MEDIA["npz"]: {}}}, **documented(409, 422)})
 def jobs_dataset(factory: FactoryDep, caller: CallerDep, settings: SettingsDep,
                  filters: JobFilter = Depends(), format: str = Query("h5", pattern="^(h5|npz)$"),
-                 channels: str | None = None):
+                 channels: ChannelsDep = None):
     from app.store.models import Job
 
     limit = settings.max_sweep_members
@@ -174,6 +175,15 @@ def jobs_dataset(factory: FactoryDep, caller: CallerDep, settings: SettingsDep,
     if len(jobs) > limit:
         raise Problem.field("tag", "too many jobs",
                             detail=f"more than {limit} jobs match; narrow the filters (tag, defect, bearing)")
+    # Bounded by what it would read, before anything is: an export of every job (no filter, or tag=)
+    # of a busy team is gigabytes, written to a file before its first byte is answered.
+    with factory() as session:
+        stored = blobs.signals_bytes(session, [job.id for job in jobs])
+    if stored > settings.max_dataset_bytes:
+        message = "too large a dataset"
+        raise Problem.field("tag", message, detail=f"the {len(jobs)} matching jobs hold {stored / 1e6:.1f} MB of "
+                            f"signals, over the limit of {settings.max_dataset_bytes / 1e6:g} MB "
+                            f"(BENCH_MAX_DATASET_BYTES); narrow the filters (tag, defect, bearing)")
     entries: list[tuple] = [(job, i, 0, {}) for i, job in enumerate(jobs)]
     attrs = {"filters": {"tag": filters.tag, "defect": filters.defect, "bearing": filters.bearing}}
     return _dataset_response(factory, entries, format, channels, attrs, f"dataset.{format}")

@@ -7,7 +7,7 @@ import numpy as np
 from app import signals
 from app.jobs.handlers.context import JobContext
 from app.jobs.handlers.rendering import render_artefacts
-from app.jobs.measured import AnalysisRequest, analyse_upload, stored_reference
+from app.jobs.measured import AnalysisRequest, analyse_upload, stored_reference, upload_limits
 from app.jobs.output import JobOutput
 
 
@@ -15,7 +15,7 @@ def run(job, context: JobContext) -> JobOutput:
     """The job's upload (``job.input``) analysed with its parameters (``job.args``)."""
     request = AnalysisRequest.model_validate_json(job.args)
     reference = stored_reference(context.factory, request.compare_with) if request.compare_with else None
-    return run_analysis(job.input, request, reference, context.checkpoint, context.settings.max_upload_values)
+    return run_analysis(job.input, request, reference, context.checkpoint, upload_limits(context.settings))
 
 
 def reference_analysis(stored: bytes, summary: dict):
@@ -31,13 +31,13 @@ def reference_analysis(stored: bytes, summary: dict):
 
 
 def run_analysis(content: bytes, request: AnalysisRequest, reference=None, checkpoint=lambda progress=None: None,
-                 max_values: int | None = None):
+                 limits=None):
     """The JobOutput of a measured signal.  ``reference`` is (signals file, summary, label) of the
     simulation to compare with; ``checkpoint(progress)`` records progress and may stop the job."""
     from app.reports import ReportInput
 
     checkpoint(0.05)
-    signal, analysis, entry, speed_source = analyse_upload(content, request, max_values, checkpoint)
+    signal, analysis, entry, speed_source = analyse_upload(content, request, limits, checkpoint)
     checkpoint(0.5)
     time = np.arange(signal.x.size) / signal.fs
     summary = {"provenance": {"kind": "measured", "request": request.model_dump(), "samples": int(signal.x.size),

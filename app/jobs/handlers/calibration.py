@@ -11,6 +11,7 @@ import numpy as np
 from app import signals
 from app.jobs.calibration import CalibrationRequest, read_recording
 from app.jobs.handlers.context import JobContext
+from app.jobs.measured import upload_limits
 from app.jobs.output import ArtefactData, JobOutput
 
 FIT_SHARE = 0.9  # of the job's progress; the rest is the report
@@ -22,7 +23,7 @@ def run(job, context: JobContext) -> JobOutput:
 
     request = CalibrationRequest.model_validate_json(job.args)
     context.checkpoint(0.02)
-    recording = read_recording(job.input, request, context.settings.max_upload_values)
+    recording = read_recording(job.input, request, upload_limits(context.settings))
     result = calibrate([recording], {"designation": request.bearing}, n_modes=request.modes,
                        progress=lambda fraction: context.checkpoint(FIT_SHARE * fraction))
     artefacts = [ArtefactData("twin.json", "application/json", json.dumps(result.scenario, indent=2).encode())]

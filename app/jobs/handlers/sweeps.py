@@ -1,0 +1,44 @@
+"""A sweep's own jobs: queue a large sweep's members in batches; render a finished sweep's report."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from app.jobs.handlers.context import JobContext
+from app.jobs.output import ArtefactData, JobOutput
+from app.jobs.sweeps import REPORT_NAME, SweepJob
+
+
+def fill(job, context: JobContext) -> JobOutput:
+    """Queue the sweep's members not queued yet (:func:`app.sweeps.service.fill`)."""
+    from app.scenario.limits import ScenarioLimits
+    from app.sweeps import service
+
+    request = SweepJob.model_validate_json(job.args)
+    settings = context.settings
+    queued = service.fill(context.factory, request.sweep_id, max_members=settings.max_sweep_members,
+                          limits=ScenarioLimits.of(settings), max_attempts=settings.max_attempts,
+                          checkpoint=context.checkpoint)
+    return JobOutput(summary={"sweep_id": request.sweep_id, "queued": queued}, signals=None, sample_rate=0.0,
+                     engine_version="sweep", artefacts=[])
+
+
+def report(job, context: JobContext) -> JobOutput:
+    """The sweep's report, rendered once and stored as this job's ``report.pdf``."""
+    from app.reports.sweep import write_sweep_pdf
+    from app.sweeps import service
+
+    request = SweepJob.model_validate_json(job.args)
+    status = service.get(context.factory, request.sweep_id)
+    details, log_paths = service.report_details(status)
+    context.checkpoint(0.1)
+    outcomes = service.outcomes(context.factory, request.sweep_id)
+    context.checkpoint(0.3)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / REPORT_NAME
+        pages = write_sweep_pdf(path, f"Sweep: {status.sweep.name or request.sweep_id}", details, outcomes, log_paths)
+        content = path.read_bytes()
+    return JobOutput(summary={"sweep_id": request.sweep_id, "pages": pages, "members": len(outcomes)}, signals=None,
+                     sample_rate=0.0, engine_version="sweep",
+                     artefacts=[ArtefactData(REPORT_NAME, "application/pdf", content)])
