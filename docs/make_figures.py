@@ -371,15 +371,19 @@ def report_pages():
     import tempfile
 
     from app.reports import report_for_simulation, write_pdf
+    from app.reports.document import PAGE_ORDER, report_figures
 
-    r = simulate(load_scenario(EXAMPLES / "cwru_like_outer.json"))
+    report = report_for_simulation(simulate(load_scenario(EXAMPLES / "cwru_like_outer.json")))
+    figures = report_figures(report)
+    pages = ["summary"] + [name for name in PAGE_ORDER if name in figures]
     with tempfile.TemporaryDirectory() as folder:
         pdf = Path(folder) / "report.pdf"
-        write_pdf(report_for_simulation(r), pdf)
-        for page, name in ((1, "report_summary"), (6, "report_ses")):
-            subprocess.run(["pdftoppm", "-r", "80", "-png", "-singlefile", "-f", str(page), "-l", str(page),
-                            str(pdf), str(DOCS / name)], check=True)
-            print(f"wrote docs/{name}.png")
+        write_pdf(report, pdf, figures)
+        for figure in ("summary", "kurtogram", "ses"):
+            page = str(pages.index(figure) + 1)
+            subprocess.run(["pdftoppm", "-r", "80", "-png", "-singlefile", "-f", page, "-l", page,
+                            str(pdf), str(DOCS / f"report_{figure}")], check=True)
+            print(f"wrote docs/report_{figure}.png")
 
 
 def main():

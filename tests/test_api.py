@@ -92,3 +92,27 @@ def test_routes_take_their_settings_from_the_app_not_the_environment(api):
         api.app.dependency_overrides.clear()
     assert small.status_code == 413 and small.headers["content-type"] == "application/problem+json"
     assert api.post("/v1/jobs", json=body).status_code == 202  # the default limit is a megabyte
+
+
+def test_messages_that_help(api):
+    """A near miss of a field name says which was meant; a scenario posted without its wrapper
+    says to wrap it; a sweep answers with its Location."""
+    typo = api.post("/v1/jobs", json={"scenario": {"simulation": {"duraton": 0.5}}})
+    assert typo.status_code == 422
+    assert typo.json()["errors"] == [{"field": "scenario.simulation.duraton",
+                                      "message": "Extra inputs are not permitted: did you mean 'duration'?"}]
+    unknown = api.post("/v1/jobs", json={"scenario": {"simulation": {"zzz": 1}}}).json()["errors"][0]["message"]
+    assert unknown == "Extra inputs are not permitted"  # no near miss, no guess
+    bare = api.post("/v1/jobs", json=CASE_A)
+    assert bare.status_code == 422 and bare.json()["errors"][0]["field"] == "scenario"
+    assert 'send {"scenario": <it>}' in bare.json()["errors"][0]["message"] and len(bare.json()["errors"]) == 1
+    sweep = api.post("/v1/sweeps", json={"base": CASE_A, "parameters": [{"path": "operation.speed_hz", "values": [10]}]})
+    assert sweep.status_code == 202 and sweep.headers["location"] == f"/v1/sweeps/{sweep.json()['id']}"
+    assert api.get("/v1/jobs").json()["jobs"] != []
+
+
+def test_a_choice_is_named_not_its_regular_expression(api):
+    answer = api.get("/v1/jobs", params={"status": "bogus"})
+    assert answer.status_code == 422
+    assert answer.json()["errors"] == [{"field": "status", "message": "one of queued, running, succeeded, failed, "
+                                                                      "cancelled, not 'bogus'"}]

@@ -398,3 +398,10 @@ def test_a_parser_that_crashes_fails_the_read_not_the_process(tmp_path, monkeypa
         read_signal(path)
     monkeypatch.undo()
     assert read_signal(path).x.size == NOISE.size  # this process lives on and reads it
+
+
+def test_a_time_column_of_seven_digits_gives_the_exact_rate(tmp_path):
+    path = tmp_path / "rig.csv"
+    t = np.arange(24000) / 12000
+    path.write_text("time,acc\n" + "".join(f"{a:.7g},{b:.6f}\n" for a, b in zip(t, np.sin(t))))
+    assert read_signal(path).fs == pytest.approx(12000, rel=1e-6)  # the median step gave 12004.8

@@ -104,7 +104,9 @@ def test_analyze_reads_measured_formats(outer_result, tmp_path, kind):
         ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=3000)), [], "sample rate"),
         ("\n".join(str(v) for v in np.random.default_rng(0).normal(size=3000)), ["--sample-rate", "1000", "--bearing", "7777"],
          "unknown bearing"),
-        ("time,acc\n0,1\n0.1,2\n0.2\n", [], "line 4: got 1 columns instead of 2"),  # a truncated file
+        ("time,acc\n0,1\n0.1,2\n0.2\n" + "".join(f"0.{i},1\n" for i in range(3, 30)), [],
+         "line 4: got 1 columns instead of 2"),  # a damaged file
+        ("time,acc\n0,1\n0.1,2\n0.2\n", [], "holds 3 rows: a signal needs at least 16 samples"),  # a truncated file
     ],
 )
 def test_bad_signals_give_one_line_and_no_file(tmp_path, content, args, message):
@@ -193,3 +195,97 @@ def test_every_page_of_every_report_is_a4_landscape_with_its_text_on_the_page(ou
     for fig in pages + [parameter_figure(members, list(members[0].values), set())]:
         assert tuple(fig.get_size_inches()) == pytest.approx((11.69, 8.27))
         assert text_outside(fig) == []
+
+
+def test_the_kurtogram_is_scaled_on_its_candidates_and_drawn_in_flat_blocks(outer_result):
+    """Its colour bar reaches the largest candidate's SK and no further (a narrow non-candidate
+    band set it to 410 before), each band is one flat cell (no interpolation between levels),
+    and every band that was not a candidate is hatched."""
+    from matplotlib.collections import QuadMesh
+    from matplotlib.patches import Rectangle
+
+    from app.reports.figures import kurtogram_figure
+
+    k = report_for_simulation(outer_result).analysis.kurtogram
+    assert any((~c).any() for c in k.candidates) and k.min_bandwidth > 0
+    fig = kurtogram_figure(report_for_simulation(outer_result).analysis)
+    ax = fig.axes[0]
+    meshes = [c for c in ax.collections if isinstance(c, QuadMesh)]
+    assert [m.get_array().size for m in meshes] == [row.size for row in k.kurtosis]  # one cell per band
+    for mesh, row in zip(meshes, k.kurtosis):
+        assert np.allclose(np.asarray(mesh.get_array()).ravel(), np.maximum(row, 0))
+    best_candidate = max(float(row[c].max()) for row, c in zip(k.kurtosis, k.candidates) if c.any())
+    assert meshes[0].norm.vmax == pytest.approx(best_candidate) == pytest.approx(k.max_kurtosis)
+    hatched = {(round(p.get_x(), 6), round(p.get_y() + 0.5)) for p in ax.patches
+               if isinstance(p, Rectangle) and p.get_hatch() == "//" and p.get_width() > 0}
+    expected = {(round(j * k.fs / 2e3 / row.size, 6), i) for i, (row, c) in enumerate(zip(k.kurtosis, k.candidates))
+                for j in np.flatnonzero(~c)}
+    assert hatched == expected
+
+
+@pytest.mark.skipif(shutil.which("pdftotext") is None, reason="pdftotext (poppler-utils, make system-packages) is absent")
+def test_no_page_prints_its_math_raw(outer_result, tmp_path):
+    """Every text block is wrapped without breaking inside $...$ (a line with one $ of a pair
+    printed ``m/s$^2$`` and ``$\\pm f_r$`` raw): no page's text holds a $, the simulation's
+    report or an uploaded measurement's."""
+    import io
+
+    from app.jobs.handlers.analysis import run_analysis
+    from app.jobs.measured import AnalysisRequest
+
+    simulated = tmp_path / "simulated.pdf"
+    write_pdf(report_for_simulation(outer_result), simulated)
+    buffer = io.StringIO()
+    np.savetxt(buffer, np.column_stack([outer_result["time"], outer_result["acc_sensor"]]), delimiter=",",
+               header="time,acc", comments="")
+    output = run_analysis(buffer.getvalue().encode(), AnalysisRequest(format="csv", bearing="paper", speed_hz=30))
+    measured = tmp_path / "measured.pdf"
+    measured.write_bytes(next(a.content for a in output.artefacts if a.name == "report.pdf"))
+    for pdf in (simulated, measured):
+        text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True).stdout
+        assert "Method:" in text and "$" not in text, [line for line in text.splitlines() if "$" in line]
+
+
+def test_wrapping_never_splits_a_math_pair():
+    from app.reports.figures import math_text, tex_unit, wrap
+
+    text = math_text(f"sensor noise of 0.01 {tex_unit('m/s^2')} RMS; BPFI with sidebands at ±f_r, the shaft's "
+                     "rotation frequency; 2xBSF with ±FTF (cage) sidebands")
+    for width in range(10, 120):
+        lines = wrap(text, width)
+        assert all(line.count("$") % 2 == 0 for line in lines), (width, lines)
+        assert " ".join(lines) == text
+
+
+def test_the_operating_page_shows_the_commanded_point_and_a_prescribed_run_has_none(outer_result):
+    from app.reports.document import _scenario_rows, report_figures
+
+    report = report_for_simulation(outer_result)
+    speed_ax, load_ax = report_figures(report)["operating"].axes[:2]
+    commanded = outer_result.scenario["operation"]
+    lines = {line.get_label(): line for line in speed_ax.get_lines() + load_ax.get_lines()}
+    assert lines[f"commanded {commanded['speed_hz']:g} Hz"].get_ydata()[0] == commanded["speed_hz"]
+    assert lines[f"commanded {commanded['load_n'] / 1e3:g} kN"].get_ydata()[0] == commanded["load_n"] / 1e3
+    speed_ax.figure.canvas.draw()
+    assert speed_ax.yaxis.get_major_formatter().get_offset() == ""  # 10.0001 Hz, not 1e-4 + 1e1
+    held = simulate({"defects": [{"location": "outer"}], "operation": {"mode": "prescribed"},
+                     "simulation": {"duration": 0.3, "sample_rate": 20000}, "outputs": ["acc_sensor", "omega", "load"]})
+    prescribed = report_for_simulation(held)
+    assert "operating" not in report_figures(prescribed)
+    assert "no operating-point page" in dict(_scenario_rows(prescribed.scenario))["operation"]
+
+
+def test_one_name_per_line_and_colours_that_differ(outer_result):
+    from matplotlib.colors import to_rgb
+
+    from app.reports.document import summary_page
+    from app.reports.figures import FAMILY_COLOURS, harmonic_label
+
+    assert [harmonic_label("2xBSF", n) for n in (1, 2, 3)] == ["2×BSF", "4×BSF", "6×BSF"]
+    assert harmonic_label("BPFO", 2) == "2×BPFO"
+    texts = [t.get_text() for ax in summary_page(report_for_simulation(outer_result)).axes for t in ax.texts]
+    cells = [c.get_text().get_text() for ax in summary_page(report_for_simulation(outer_result)).axes
+             for table in ax.tables for c in table.get_celld().values()]
+    assert "2xBSF" in cells and "EDF" not in cells + texts  # the families' table and the frequencies' agree
+    bpfi, shaft = np.array(to_rgb(FAMILY_COLOURS["BPFI"])), np.array(to_rgb(FAMILY_COLOURS["shaft"]))
+    assert np.abs(bpfi - shaft).sum() > 0.8  # grey was 0.62 from blue, and faint beside it

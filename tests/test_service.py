@@ -80,6 +80,9 @@ def test_a_new_users_path_from_submission_to_report(server, tmp_path):
                         str(tmp_path / "p")], check=True)
         png = c.get(f"/v1/jobs/{job['id']}/figures/ses.png")
         assert png.status_code == 200 and png.content.startswith(b"\x89PNG")
+        missing = c.get(f"/v1/jobs/{job['id']}/figures/sse.png")  # a typo: the job's figures are listed
+        assert missing.status_code == 404 and "its figures are" in missing.json()["detail"]
+        assert "ses" in missing.json()["detail"].split("its figures are ")[1].split(", ")
         listed = c.get("/v1/jobs", params={"tag": "paper", "status": "succeeded"}).json()
         assert job["id"] in [j["id"] for j in listed["jobs"]]
 

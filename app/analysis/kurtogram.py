@@ -9,7 +9,7 @@ the same bands and the same statistic, at O(N log N) per level.
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -23,9 +23,12 @@ class Kurtogram:
     levels : level of each row (0, 1, 1.6, 2, ...)
     kurtosis : one array per level, its bands from 0 Hz up (SK, 0 for Gaussian noise)
     fs : sample rate, Hz
-    band : (low, high) Hz of the band with the largest SK
+    band : (low, high) Hz of the candidate band with the largest SK
     level : level of that band
     max_kurtosis : its SK
+    candidates : one boolean array per level: which bands were candidates (below the
+        anti-aliasing filter's transition band, and at least ``min_bandwidth`` wide)
+    min_bandwidth : Hz, the narrowest candidate band's width bound
     """
 
     levels: list[float]
@@ -34,6 +37,8 @@ class Kurtogram:
     band: tuple[float, float]
     level: float
     max_kurtosis: float
+    candidates: list[np.ndarray] = field(default_factory=list)
+    min_bandwidth: float = 0.0
 
     def band_edges(self, row: int) -> np.ndarray:
         n = self.kurtosis[row].size
@@ -101,11 +106,13 @@ def fast_kurtogram(x: np.ndarray, fs: float, max_level: int | None = None,
             levels.append(round(level, 1))
             rows.append(_band_kurtosis(spectrum, n_bands))
     usable = usable_fraction * fs / 2
-    candidates = [np.where((np.linspace(0, fs / 2, row.size + 1)[1:] <= usable * (1 + 1e-9))
-                           & (fs / 2 / row.size >= min_bandwidth), row, -np.inf) for row in rows]
-    best_row = int(np.argmax([row.max() for row in candidates]))
-    best_band = int(np.argmax(candidates[best_row]))
+    candidates = [(np.linspace(0, fs / 2, row.size + 1)[1:] <= usable * (1 + 1e-9)) & (fs / 2 / row.size >= min_bandwidth)
+                  for row in rows]
+    scored = [np.where(chosen, row, -np.inf) for row, chosen in zip(rows, candidates)]
+    best_row = int(np.argmax([row.max() for row in scored]))
+    best_band = int(np.argmax(scored[best_row]))
     width = fs / 2 / rows[best_row].size
     return Kurtogram(levels=levels, kurtosis=rows, fs=fs,
                      band=(best_band * width, (best_band + 1) * width),
-                     level=levels[best_row], max_kurtosis=float(rows[best_row][best_band]))
+                     level=levels[best_row], max_kurtosis=float(rows[best_row][best_band]), candidates=candidates,
+                     min_bandwidth=min_bandwidth)

@@ -60,7 +60,12 @@ def _sample_rate(given: float | None, time: np.ndarray | None, source: str) -> f
             raise AnalysisError("the sample rate must be positive")
         return float(given)
     if time is not None and time.size > 1:
-        step = float(np.median(np.diff(time)))
+        # The span over the samples, not the median step: times written to 7 digits round each
+        # step (12 kHz came out 12004.8 Hz); the median where the steps are not even (gaps).
+        steps = np.diff(time)
+        step = float((time[-1] - time[0]) / (time.size - 1))
+        if not (step > 0 and np.all(np.abs(steps - step) <= 0.01 * step + 1e-6 * abs(float(time[-1])))):
+            step = float(np.median(steps))
         if step > 0:
             return 1.0 / step
     raise AnalysisError(f"{source} has no time column: its sample rate must be given")

@@ -12,7 +12,7 @@ from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException
 from starlette.requests import ClientDisconnect
 
-from app.scenario.errors import error_location, field_path
+from app.scenario.errors import error_location, error_message, field_path
 
 log = logging.getLogger("bench.api")
 MEDIA_TYPE = "application/problem+json"
@@ -70,7 +70,7 @@ def problem_response(status: int, detail: str, instance: str, errors: list[dict]
 
 
 def validation_errors(exc: ValidationError, prefix: tuple = ()) -> list[dict]:
-    return [{"field": field_path(prefix + error_location(e)), "message": e["msg"]} for e in exc.errors()]
+    return [{"field": field_path(prefix + error_location(e)), "message": error_message(e)} for e in exc.errors()]
 
 
 def validated(model, data, prefix: tuple = ()):
@@ -107,7 +107,7 @@ def install(app) -> None:
         errors = []
         for e in exc.errors():
             loc = tuple(x for x in e["loc"] if x not in ("body", "query"))  # the field as the user wrote it
-            errors.append({"field": field_path(loc) if loc else "body", "message": e["msg"]})
+            errors.append({"field": field_path(loc) if loc else "body", "message": error_message(e)})
         detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors)
         return problem_response(422, detail, request.url.path, errors)
 

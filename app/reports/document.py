@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from app.analysis.analyze import Analysis, AnalysisOptions
 from app.analysis.envelope import amplitude_spectrum
 from app.analysis.faults import DEFECT_FAMILIES
 from app.reports.figures import (
+    FREQUENCY_NAMES,
     SIZE,
     kurtogram_figure,
     math_text,
@@ -23,6 +23,7 @@ from app.reports.figures import (
     spectrum_figure,
     tex_unit,
     time_trace_figure,
+    wrap,
 )
 
 # Fixed metadata: the same input gives the same bytes.
@@ -93,7 +94,8 @@ def _scenario_rows(scenario: dict, engine_defects: list[dict] | None = None) -> 
     speed = (f"profile {op['speed_profile']}" if op["speed_profile"] else f"{op['speed_hz']:g} Hz")
     load = (f"profile {op['load_profile']}" if op["load_profile"] else f"{op['load_n']:g} N")
     rows.append(("operation", f"{op['mode']} mode, speed {speed}, load {load}"
-                 + (f", start {op['start']}" if op["mode"] == "bench" else "")))
+                 + (f", start {op['start']}" if op["mode"] == "bench" else "")
+                 + (" (prescribed: held exactly, so no operating-point page)" if op["mode"] == "prescribed" else "")))
     rows.append(("record", f"{sim['duration']:g} s simulated, recorded from t = {sim['record_from']:g} s at "
                            f"{sim['sample_rate']:g} Hz, seed {sim['seed']}"))
     noise = scenario["noise"]
@@ -111,9 +113,9 @@ def _table(ax, rows, col_widths, font=8.5, header=None):
     ax.axis("off")
     inches = ax.get_position().width * ax.figure.get_figwidth()
     chars = [max(6, int(w * inches * CHARACTERS_PER_INCH * 8.5 / font)) for w in col_widths]
-    cells = [["\n".join(textwrap.wrap(str(text), width) or [""]) for text, width in zip(row, chars)] for row in rows]
+    cells = [["\n".join(wrap(str(text), width) or [""]) for text, width in zip(row, chars)] for row in rows]
     if header:  # headers wrap too, within their column
-        header = ["\n".join(textwrap.wrap(str(text), width) or [""]) for text, width in zip(header, chars)]
+        header = ["\n".join(wrap(str(text), width) or [""]) for text, width in zip(header, chars)]
     table = ax.table(cellText=cells, colLabels=header, loc="upper left",
                      cellLoc="left", colLoc="left", colWidths=col_widths)
     table.auto_set_font_size(False)
@@ -132,14 +134,14 @@ def summary_page(report: ReportInput) -> Figure:
     """Page 1 (A4 landscape, as every page): diagnosis, scenario, families, frequencies, metrics."""
     a = report.analysis
     fig = Figure(figsize=SIZE)
-    title = textwrap.wrap(report.title, 90, max_lines=2, placeholder=" …")
+    title = wrap(report.title, 90, max_lines=2, placeholder=" …")
     fig.text(0.04, 0.965, "\n".join(title), fontsize=13, weight="bold", va="top")
     d = a.diagnosis
     below = 0.965 - 0.032 * len(title) - 0.012
     fig.text(0.04, below, f"Diagnosis: {d.label.upper()} (probability {d.confidence:.2f})", fontsize=12,
              color="tab:green" if d.label == "healthy" else "tab:red", weight="bold", va="top")
     odds = ", ".join(f"{label} {p:.2f}" for label, p in sorted(d.probabilities.items(), key=lambda i: -i[1]))
-    reason = textwrap.wrap(math_text(f"{d.reason}. Probabilities: {odds}."), 150, max_lines=2, placeholder=" …")
+    reason = wrap(math_text(f"{d.reason}. Probabilities: {odds}."), 150, max_lines=2, placeholder=" …")
     fig.text(0.04, below - 0.035, "\n".join(reason), fontsize=8, va="top")
 
     context = _scenario_rows(report.scenario, report.engine_defects) if report.scenario else []
@@ -165,10 +167,10 @@ def summary_page(report: ReportInput) -> Figure:
 
     f = a.frequencies
     if a.domain == "frequency":
-        freq_rows = [(name.upper(), f"{value:.4f}", f"{value / f.shaft:.4f}") for name, value in f.as_dict().items()]
+        freq_rows = [(FREQUENCY_NAMES[name], f"{value:.4f}", f"{value / f.shaft:.4f}") for name, value in f.as_dict().items()]
         header = ["frequency", f"at {a.speed_hz:.3f} Hz [Hz]", "order [-]"]
     else:
-        freq_rows = [(name.upper(), f"{value:.4f}", f"{value * a.speed_hz:.4f}") for name, value in f.as_dict().items()]
+        freq_rows = [(FREQUENCY_NAMES[name], f"{value:.4f}", f"{value * a.speed_hz:.4f}") for name, value in f.as_dict().items()]
         header = ["frequency", "order [-]", f"at the mean {a.speed_hz:.3f} Hz [Hz]"]
     _table(fig.add_axes((0.64, 0.55, 0.32, 0.24)), freq_rows, [0.3, 0.4, 0.3], font=8, header=header)
     m_raw, m_band = a.metrics_raw, a.metrics_band
@@ -191,7 +193,7 @@ def summary_page(report: ReportInput) -> Figure:
               "rotation frequency; 2xBSF, twice the ball spin frequency, with $\\pm$FTF (cage) sidebands.")
     legend = ("Defects: B width (along the race or the ball's surface), L length (across the race), H depth; "
               "released depth: how far the ball drops into the defect; shapes Hr1 (rectangular) to Hr4 (docs/model.md).")
-    fig.text(0.04, 0.17, "\n".join(textwrap.wrap(method, 165) + textwrap.wrap(legend, 165)), fontsize=7.5, va="top")
+    fig.text(0.04, 0.17, "\n".join(wrap(method, 165) + wrap(legend, 165)), fontsize=7.5, va="top")
     return fig
 
 
@@ -217,8 +219,13 @@ def report_figures(report: ReportInput) -> dict[str, Figure]:
         "spectrum": spectrum_figure(freqs, amplitude, a.band, report.unit),
         "ses": ses_figure(a, report.unit),
     }
-    if report.omega is not None or report.load is not None:
-        figures["operating"] = operating_figure(report.time, report.omega, report.load)
+    op = (report.scenario or {}).get("operation") or {}
+    # Prescribed, the speed and load are held: the summary says so in a line, not a page of two
+    # flat lines.
+    if (report.omega is not None or report.load is not None) and op.get("mode") != "prescribed":
+        figures["operating"] = operating_figure(report.time, report.omega, report.load,
+                                                None if op.get("speed_profile") else op.get("speed_hz"),
+                                                None if op.get("load_profile") else op.get("load_n"))
     if a.kurtogram is not None:
         figures["kurtogram"] = kurtogram_figure(a)
     if report.reference is not None:

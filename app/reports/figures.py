@@ -5,14 +5,27 @@ Each function takes arrays and plain values and returns a :class:`matplotlib.fig
 
 from __future__ import annotations
 
+import re
+import textwrap
+
 import numpy as np
+from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from app.analysis.analyze import Analysis
 
+# The shaft's brown, not grey: drawn faintly beside BPFI's blue, a grey could not be told from it.
 FAMILY_COLOURS = {"BPFO": "tab:red", "BPFI": "tab:blue", "2xBSF": "tab:green", "BSF": "tab:olive",
-                  "FTF": "tab:purple", "shaft": "tab:gray"}
+                  "FTF": "tab:purple", "shaft": "tab:brown"}
+# The characteristic frequencies as the pages name them (the result's JSON keeps its keys).
+FREQUENCY_NAMES = {"shaft": "shaft", "bpfo": "BPFO", "bpfi": "BPFI", "bsf": "BSF", "ftf": "FTF", "edf": "2xBSF"}
+
+
+def harmonic_label(family: str, order: int) -> str:
+    """A family's n-th harmonic as a line label: 3×BPFO; for 2xBSF the multiple of BSF it is
+    (its 1st harmonic 2×BSF, its 2nd 4×BSF), not "1×2xBSF"."""
+    return f"{2 * order}×BSF" if family == "2xBSF" else f"{order}×{family}"
 SIZE = (11.69, 8.27)  # inches: A4 landscape, as every report page; at 100 dpi a 1169 x 827 PNG
 
 
@@ -39,6 +52,13 @@ def tex_unit(unit: str) -> str:
 def math_text(text: str) -> str:
     """Plain analysis text for a page: the sidebands' ±f_r and ±FTF as mathtext."""
     return text.replace("±f_r", "$\\pm f_r$").replace("±FTF", "$\\pm$FTF")
+
+
+def wrap(text: str, width: int, **kwargs) -> list[str]:
+    """``textwrap.wrap`` that never breaks inside ``$...$``: a line holding one ``$`` of a pair
+    is printed raw, its math and every other on it (``m/s$^2$``) included."""
+    protected = re.sub(r"\$[^$]*\$", lambda m: m.group(0).replace(" ", "\u00a0"), text)  # not a break point
+    return [line.replace("\u00a0", " ") for line in textwrap.wrap(protected, width, **kwargs)]
 
 
 def _new(rows: int = 1, cols: int = 1, **kwargs):
@@ -74,17 +94,25 @@ def time_trace_figure(t: np.ndarray, x: np.ndarray, channel: str, unit: str, per
     return fig
 
 
-def operating_figure(t: np.ndarray, omega: np.ndarray | None, load: np.ndarray | None) -> Figure:
-    """Shaft speed (Hz) and radial load (kN) against time."""
+def operating_figure(t: np.ndarray, omega: np.ndarray | None, load: np.ndarray | None,
+                     commanded_hz: float | None = None, commanded_n: float | None = None) -> Figure:
+    """Shaft speed (Hz) and radial load (kN) against time, each beside its commanded value."""
     fig, (speed_ax, load_ax) = _new(2, 1, sharex=True)
     if omega is not None:
-        speed_ax.plot(t, omega / (2 * np.pi), color="tab:blue", lw=1.0)
+        speed_ax.plot(t, omega / (2 * np.pi), color="tab:blue", lw=1.0, label="measured")
+    if commanded_hz is not None:
+        speed_ax.axhline(commanded_hz, color="0.3", ls="--", lw=1.0, label=f"commanded {commanded_hz:g} Hz")
     speed_ax.set(title="operating point", ylabel="shaft speed [Hz]")
     if load is not None:
-        load_ax.plot(t, load / 1e3, color="tab:red", lw=1.0)
+        load_ax.plot(t, load / 1e3, color="tab:red", lw=1.0, label="measured")
+    if commanded_n is not None:
+        load_ax.axhline(commanded_n / 1e3, color="0.3", ls="--", lw=1.0, label=f"commanded {commanded_n / 1e3:g} kN")
     load_ax.set(xlabel="time [s]", ylabel="radial load [kN]")
     for ax in (speed_ax, load_ax):
         ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", useOffset=False)  # 29.95 Hz, not 1e-6 + 2.995e1
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="lower right", fontsize=8)
     return fig
 
 
@@ -105,32 +133,31 @@ def spectrum_figure(freqs: np.ndarray, amplitude: np.ndarray, band: tuple[float,
 
 
 def kurtogram_figure(analysis: Analysis) -> Figure:
-    """Spectral kurtosis of every band of every level, the chosen band outlined."""
+    """Spectral kurtosis of every band of every level, one flat block per band; the bands that
+    were not candidates hatched, the colour scale set by the candidates alone, the chosen band
+    outlined."""
     k = analysis.kurtogram
     assert k is not None, "drawn only for an analysis that ran the kurtogram"
     fig, ax = _new()
-    n_max = max(row.size for row in k.kurtosis)
-    image = np.vstack([np.repeat(row, n_max // row.size) if n_max % row.size == 0
-                       else np.interp(np.linspace(0, row.size, n_max, endpoint=False),
-                                      np.arange(row.size), row) for row in k.kurtosis])
-    usable = 0.8 * k.fs / 2e3
-    # The colour scale from the candidate bands only (those below the anti-aliasing filter's
-    # transition band): a non-candidate's SK, often the largest, would flatten every candidate
-    # into one colour.  The non-candidates are hatched.
-    top = 1e-9
-    for row_index, row in enumerate(k.kurtosis):
-        width = k.fs / 2e3 / row.size
-        for j, value in enumerate(row):
-            if (j + 1) * width <= usable * (1 + 1e-9):
-                top = max(top, float(value))
-            else:
-                ax.add_patch(Rectangle((j * width, row_index - 0.5), width, 1.0, facecolor="none", edgecolor="white",
-                                       hatch="//", lw=0))
-    mesh = ax.imshow(np.maximum(image, 0), aspect="auto", origin="upper", cmap="viridis", vmin=0, vmax=top,
-                     extent=(0, k.fs / 2e3, len(k.levels) - 0.5, -0.5), interpolation="nearest")
+    candidates = k.candidates or [np.ones(row.size, bool) for row in k.kurtosis]
+    # A non-candidate's SK (a narrow band at a high level, often the largest) would flatten every
+    # candidate into one colour: the scale is the candidates'.
+    top = max(1e-9, max(float(row[chosen].max()) for row, chosen in zip(k.kurtosis, candidates) if chosen.any()))
+    norm = Normalize(vmin=0, vmax=top)
+    mesh = None
+    for i, (row, chosen) in enumerate(zip(k.kurtosis, candidates)):
+        edges = np.linspace(0, k.fs / 2e3, row.size + 1)
+        mesh = ax.pcolormesh(edges, [i - 0.5, i + 0.5], np.maximum(row, 0)[None, :], cmap="viridis", norm=norm,
+                             shading="flat")
+        for j in np.flatnonzero(~chosen):
+            ax.add_patch(Rectangle((edges[j], i - 0.5), edges[j + 1] - edges[j], 1.0, facecolor="none",
+                                   edgecolor="white", hatch="//", lw=0))
+    ax.set_ylim(len(k.levels) - 0.5, -0.5)
+    ax.set_xlim(0, k.fs / 2e3)
     ax.set_yticks(range(len(k.levels)), [f"{lv:g}" for lv in k.levels])
+    narrow = f"narrower than {k.min_bandwidth:.0f} Hz (twice the highest modulation), or " if k.min_bandwidth else ""
     ax.add_patch(Rectangle((0, 0), 0, 0, facecolor="none", edgecolor="0.3", hatch="//", lw=0,
-                           label="not a candidate: reaches into the anti-aliasing transition band"))
+                           label=f"not a candidate: {narrow}reaching into the anti-aliasing transition band"))
     ax.legend(loc="lower left", fontsize=8)
     low, high = k.band
     chosen_row = list(k.levels).index(k.level)
@@ -169,7 +196,7 @@ def ses_figure(analysis: Analysis, unit: str = "") -> Figure:
             ax.axvline(line.expected, color=colour, ls="--" if line.offset == 0 else ":",
                        lw=1.1 if bold else 0.7, alpha=0.9 if bold else 0.35)
             if bold and line.offset == 0:
-                ax.text(line.expected, peak * 1.03, f"{line.order}×{family.name}", color=colour, fontsize=8,
+                ax.text(line.expected, peak * 1.03, harmonic_label(family.name, line.order), color=colour, fontsize=8,
                         rotation=90, ha="right", va="bottom")
             if bold and line.detected:
                 ax.plot(line.found, line.amplitude, "o" if line.offset == 0 else "v", color=colour, ms=6,

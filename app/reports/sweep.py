@@ -4,7 +4,6 @@ line of the true fault family, the in-band kurtosis, the RMS), and every member'
 from __future__ import annotations
 
 import math
-import textwrap
 from collections.abc import Set
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,7 +13,7 @@ from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
 from app.reports.document import PDF_METADATA, _table
-from app.reports.figures import SIZE
+from app.reports.figures import SIZE, wrap
 from app.store.status import JobStatus
 
 TRUE_FAMILY = {"outer": "BPFO", "inner": "BPFI", "ball": "2xBSF"}
@@ -132,12 +131,12 @@ def member_pages(title: str, details: list[tuple[str, str]], members: list[Membe
         fig = Figure(figsize=SIZE)
         top = 0.97
         if start == 0:
-            fig.text(0.06, top, "\n".join(textwrap.wrap(title, 90)), fontsize=12, weight="bold", va="top")
+            fig.text(0.06, top, "\n".join(wrap(title, 90)), fontsize=12, weight="bold", va="top")
             right = sum(m.correct for m in members)
             unanalysed = sum(m.analysis is None for m in members)
             headline = f"{right} of {len(members)} members diagnosed as the defect simulated" + (
                 f" ({unanalysed} not analysed: failed, or too short)" if unanalysed else "")
-            fig.text(0.06, 0.92, "\n".join(textwrap.wrap(headline, 100)), fontsize=11, weight="bold", va="top",
+            fig.text(0.06, 0.92, "\n".join(wrap(headline, 100)), fontsize=11, weight="bold", va="top",
                      color="tab:green" if right == len(members) else "tab:red")
             height = 0.03 * len(details)
             _table(fig.add_axes((0.06, 0.88 - height, 0.88, height)), details, [0.18, 0.82])

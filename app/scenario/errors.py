@@ -42,7 +42,45 @@ def error_location(error: Mapping[str, Any]) -> tuple:
 
 
 def field_errors(error: ValidationError) -> list[FieldError]:
-    return [FieldError(field_path(error_location(e)), e["msg"]) for e in error.errors()]
+    return [FieldError(field_path(error_location(e)), error_message(e)) for e in error.errors()]
+
+
+def error_message(error: Mapping[str, Any]) -> str:
+    """Pydantic's message, with the field meant where a name is a near miss of one (duraton)."""
+    if error["type"] == "extra_forbidden" and error["loc"] and isinstance(error["loc"][-1], str):
+        import difflib
+
+        close = difflib.get_close_matches(error["loc"][-1], known_fields(), n=1, cutoff=0.75)
+        if close:
+            return f"{error['msg']}: did you mean {close[0]!r}?"
+    if error["type"] == "string_pattern_mismatch":  # a choice, not a regular expression to read
+        import re
+
+        choice = re.fullmatch(r"\^\(([\w .|-]+)\)\$", str(error.get("ctx", {}).get("pattern", "")))
+        if choice:
+            return f"one of {', '.join(choice[1].split('|'))}, not {error['input']!r}"
+    return error["msg"]
+
+
+def known_fields() -> set[str]:
+    """Every field name of the scenario, sweep and upload models (what a near miss is matched to)."""
+    global _KNOWN
+    if _KNOWN is None:
+        from pydantic import BaseModel
+
+        import app.scenario.models as models
+        import app.scenario.transmission as transmission
+
+        names: set[str] = set()
+        for module in (models, transmission):
+            for value in vars(module).values():
+                if isinstance(value, type) and issubclass(value, BaseModel) and value is not BaseModel:
+                    names |= set(value.model_fields)
+        _KNOWN = names
+    return _KNOWN
+
+
+_KNOWN: set[str] | None = None
 
 
 def one_line(error: ValidationError) -> str:

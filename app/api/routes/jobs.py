@@ -45,6 +45,9 @@ def _job(factory: Factory, job_id: str, caller: Caller) -> Job:
     return job
 
 
+SCENARIO_KEYS = {"bearing", "defects", "operation", "simulation", "outputs", "noise", "transmission"}
+
+
 @router.post("", status_code=202, response_model=JobView, summary="Submit a scenario",
              description="A retried submission with the same `Idempotency-Key` header (at most 200 characters) "
                          "returns the first job; with another body it is a 422.",
@@ -56,6 +59,9 @@ async def submit_job(request: Request, response: Response, factory: FactoryDep, 
         message = "1 to 200 characters"
         raise Problem.field("Idempotency-Key", message)
     raw = await read_json_body(request, settings)
+    if "scenario" not in raw and raw.keys() & SCENARIO_KEYS:  # an example file posted as it is
+        raise Problem.field("scenario", 'missing: the body is a scenario itself; send {"scenario": <it>} (the '
+                            "job's options, such as priority and tags, go beside it)")
     payload = validated(JobRequest, raw)
     await run_in_threadpool(check_callback, payload.callback_url, settings)
     scenario = validated(Scenario, payload.scenario, ("scenario",))
@@ -108,7 +114,8 @@ def cancel_job(job_id: str, factory: FactoryDep, caller: CallerDep) -> JobView:
 def _result(factory: Factory, job_id: str, caller: Caller) -> Result:
     job = _job(factory, job_id, caller)
     if job.status != JobStatus.SUCCEEDED:
-        raise Problem(409, f"job {job_id} is {job.status}; results exist once it has succeeded")
+        state = {"queued": "is queued", "running": "is running"}.get(job.status, f"has {job.status}")
+        raise Problem(409, f"job {job_id} {state}; results exist once it has succeeded")
     with factory() as session:  # without the signals (deferred): /result reads the summary only
         result = session.get(Result, job_id)
     assert result is not None, "a succeeded job has a result (stored in the same transaction)"
@@ -155,7 +162,11 @@ def artefact(factory: Factory, job_id: str, caller: Caller, name: str, if_none_m
     with factory() as session:  # the content (deferred) is read only when it is sent
         artefact = session.scalar(select(Artefact).where(Artefact.job_id == job_id, Artefact.name == name))
         if artefact is None:
-            raise Problem(404, f"job {job_id} has no {name}")
+            names = sorted(session.scalars(select(Artefact.name).where(Artefact.job_id == job_id)))
+            figures = [n.removesuffix(".png") for n in names if n.endswith(".png")]
+            has = (f"its figures are {', '.join(figures)}" if figures else "it has no figures") + (
+                "" if "report.pdf" in names else ", and no report (submitted with report: false)")
+            raise Problem(404, f"job {job_id} has no {name}: {has}")
         etag = f'"{artefact.etag}"'
         if if_none_match and etag in [t.strip() for t in if_none_match.split(",")]:
             return Response(status_code=304, headers={"ETag": etag})
