@@ -50,7 +50,7 @@ def error_message(error: Mapping[str, Any]) -> str:
     if error["type"] == "extra_forbidden" and error["loc"] and isinstance(error["loc"][-1], str):
         import difflib
 
-        close = difflib.get_close_matches(error["loc"][-1], known_fields(), n=1, cutoff=0.75)
+        close = difflib.get_close_matches(error["loc"][-1], KNOWN_FIELDS, n=1, cutoff=0.75)
         if close:
             return f"{error['msg']}: did you mean {close[0]!r}?"
     if error["type"] == "string_pattern_mismatch":  # a choice, not a regular expression to read
@@ -62,25 +62,18 @@ def error_message(error: Mapping[str, Any]) -> str:
     return error["msg"]
 
 
-def known_fields() -> set[str]:
-    """Every field name of the scenario, sweep and upload models (what a near miss is matched to)."""
-    global _KNOWN
-    if _KNOWN is None:
-        from pydantic import BaseModel
-
-        import app.scenario.models as models
-        import app.scenario.transmission as transmission
-
-        names: set[str] = set()
-        for module in (models, transmission):
-            for value in vars(module).values():
-                if isinstance(value, type) and issubclass(value, BaseModel) and value is not BaseModel:
-                    names |= set(value.model_fields)
-        _KNOWN = names
-    return _KNOWN
+# Every field name of the scenario's models, what a near miss is matched to: each module of models
+# registers its own (register_fields), so that this module imports none of them.
+KNOWN_FIELDS: set[str] = set()
 
 
-_KNOWN: set[str] | None = None
+def register_fields(namespace: Mapping[str, Any]) -> None:
+    """Add the field names of the pydantic models in ``namespace`` (a module's ``vars()``)."""
+    from pydantic import BaseModel
+
+    for value in list(namespace.values()):
+        if isinstance(value, type) and issubclass(value, BaseModel) and value is not BaseModel:
+            KNOWN_FIELDS.update(value.model_fields)
 
 
 def one_line(error: ValidationError) -> str:

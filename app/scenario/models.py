@@ -24,7 +24,7 @@ from app.scenario.channels import (
     describe_channel,
     per_ball_channel,
 )
-from app.scenario.errors import invalid
+from app.scenario.errors import invalid, register_fields
 from app.scenario.rig import Drive, Loading
 from app.scenario.transmission import Transmission
 
@@ -457,3 +457,6 @@ def load_scenario(source: str | Path | dict) -> Scenario:
     else:
         text = source
     return Scenario.model_validate_json(text)
+
+
+register_fields(vars())  # the names a misspelt field is matched to (errors.error_message)

@@ -15,6 +15,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.scenario.errors import register_fields
+
 MAX_MODES = 8
 MAX_HARMONICS = 50
 MAX_NOISE_POINTS = 512
@@ -80,3 +82,6 @@ class Transmission(_Model):
     harmonics: list[Harmonic] = Field(default_factory=list, max_length=MAX_HARMONICS,
                                       description="shaft-synchronous lines, at the commanded shaft speed")
     noise: NoiseSpectrum | None = Field(None, description="background noise (null: none)")
+
+
+register_fields(vars())  # the names a misspelt field is matched to (errors.error_message)
