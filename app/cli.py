@@ -80,12 +80,15 @@ def _writable(path: str | None) -> None:
     folder = Path(path).parent
     if Path(path).is_dir():
         raise CliError(f"cannot write {path}: it is a folder")
+    created = not folder.exists()
     try:  # the one sure test: create a file there
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:
         raise CliError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if created:  # said, not silent: a typo in a folder's name would otherwise go unnoticed
+        print(f"created the folder {folder} for {Path(path).name}", file=sys.stderr)
 
 
 def _write_atomically(path: Path, write) -> None:

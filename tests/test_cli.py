@@ -263,3 +263,15 @@ def test_analyze_reads_a_cwru_recording_with_the_speed_of_its_rpm_variable(tmp_p
     done = bench("analyze", str(path), "--bearing", "6205", "--sample-rate", "12000", "--channel", "FE", "--unit", "g")
     assert done.returncode == 0 and done.stdout.startswith("130.mat [X130_FE_time] in g, 12000 Hz, 6205 at "
                                                            "29.933 Hz (from the file's X130RPM): "), done.stdout
+
+
+def test_an_output_folder_that_did_not_exist_is_created_and_said(tmp_path):
+    scenario = tmp_path / "short.json"
+    scenario.write_text(json.dumps({"operation": {"mode": "prescribed"},
+                                    "simulation": {"duration": 0.05, "sample_rate": 10000}}))
+    target = tmp_path / "new" / "deeper" / "x.npz"
+    done = bench("simulate", str(scenario), "-o", str(target))
+    assert done.returncode == 0 and target.exists(), done.stderr
+    assert f"created the folder {target.parent} for x.npz" in done.stderr
+    again = bench("simulate", str(scenario), "-o", str(target))
+    assert again.returncode == 0 and "created the folder" not in again.stderr  # only when it did
